@@ -1,0 +1,68 @@
+// Frame codec of the jamrig wire protocol (protocol/SPEC.md): CRC-16/CCITT-FALSE, COBS, 0x00 delimiter.
+// Portable C++11, no heap; shared by the firmware and the host-side native tests.
+#pragma once
+#include <stddef.h>
+#include <stdint.h>
+
+#include "messages_gen.h"
+
+namespace jamrig {
+namespace proto {
+
+// CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final xor).
+uint16_t crc16_ccitt_false(const uint8_t* data, size_t n, uint16_t crc = 0xFFFF);
+
+// COBS-encodes n bytes into out (room for n + n / 254 + 1); returns the encoded length.
+size_t cobs_encode(const uint8_t* in, size_t n, uint8_t* out);
+
+// COBS-decodes n bytes (no delimiter) into out (may equal in); false on a bad code or a zero.
+bool cobs_decode(const uint8_t* in, size_t n, uint8_t* out, size_t* out_n);
+
+// A decoded frame; payload points into the caller's buffer.
+struct FrameView {
+  uint8_t msg_id;
+  uint8_t seq;
+  const uint8_t* payload;
+  size_t payload_len;
+};
+
+// Builds the whole wire frame (ending in 0x00) into wire (room for kMaxWire); 0 if n > kMaxPayload.
+size_t encode_frame(uint8_t msg_id, uint8_t seq, const uint8_t* payload, size_t n, uint8_t* wire);
+
+// Packs a message and frames it; returns the wire length.
+template <class M>
+size_t encode_message(const M& msg, uint8_t seq, uint8_t* wire) {
+  uint8_t payload[kMaxPayload];
+  size_t n = pack_payload(msg, payload);
+  return encode_frame(M::kId, seq, payload, n, wire);
+}
+
+// Decodes the COBS bytes between two delimiters into buf (room for n bytes; may equal enc).
+// Checks size, COBS, length, CRC and version; the message id and payload length are checked
+// by visit_payload().
+DecodeError decode_body(const uint8_t* enc, size_t n, uint8_t* buf, FrameView& out);
+
+// Decodes one whole wire frame that must end in its single 0x00 delimiter.
+DecodeError decode_wire(const uint8_t* wire, size_t n, uint8_t* buf, FrameView& out);
+
+// Collects bytes from a stream into frames, resynchronising at every 0x00.
+class FrameReceiver {
+ public:
+  enum class Result : uint8_t { none, frame, error };
+
+  // Feeds one byte. On Result::frame, frame() is valid until the next push; on Result::error,
+  // error() says why the frame was dropped.
+  Result push(uint8_t byte);
+  const FrameView& frame() const { return frame_; }
+  DecodeError error() const { return error_; }
+
+ private:
+  uint8_t buf_[kMaxWire];
+  size_t len_ = 0;
+  bool overflow_ = false;
+  FrameView frame_{};
+  DecodeError error_ = DecodeError::ok;
+};
+
+}  // namespace proto
+}  // namespace jamrig

@@ -1,0 +1,125 @@
+"""Frame codec: header + payload + CRC-16/CCITT-FALSE, COBS-encoded, 0x00-delimited (SPEC.md)."""
+
+from __future__ import annotations
+
+import binascii
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+from cobs import cobs
+
+from jamrig.protocol import messages as m
+
+DELIMITER = b"\x00"
+MAX_ENCODED = m.MAX_WIRE - 1  # COBS bytes before the delimiter
+
+
+def crc16(data: bytes) -> int:
+    """CRC-16/CCITT-FALSE: poly 0x1021, init 0xFFFF, no reflection, no final xor."""
+    return binascii.crc_hqx(data, 0xFFFF)
+
+
+class FrameError(ValueError):
+    """A frame that must be discarded; `kind` is one of messages.DECODE_ERRORS."""
+
+    def __init__(self, kind: str, detail: str = "") -> None:
+        if kind not in m.DECODE_ERRORS:
+            raise AssertionError(f"unknown decode error {kind!r}")
+        super().__init__(f"{kind}: {detail or m.DECODE_ERRORS[kind]}")
+        self.kind = kind
+
+
+@dataclass(frozen=True, slots=True)
+class Frame:
+    """A decoded frame: sequence number and message."""
+
+    seq: int
+    message: m.Message
+
+
+def encode_frame(message: m.Message, seq: int, version: int = m.PROTOCOL_VERSION) -> bytes:
+    """The whole wire frame of a message, including the trailing 0x00."""
+    payload = message.pack_payload()
+    if len(payload) > m.MAX_PAYLOAD:
+        raise ValueError(f"{message.NAME}: payload {len(payload)} > {m.MAX_PAYLOAD} bytes")
+    raw = bytes((version, message.ID, seq & 0xFF)) + payload
+    raw += crc16(raw).to_bytes(2, "little")
+    return cobs.encode(raw) + DELIMITER
+
+
+def decode_body(encoded: bytes) -> Frame:
+    """Decodes the bytes between two delimiters (without the 0x00); raises FrameError."""
+    if not encoded:
+        raise FrameError("empty")
+    if len(encoded) > MAX_ENCODED:
+        raise FrameError("oversized", f"{len(encoded)} > {MAX_ENCODED} bytes")
+    try:
+        raw = cobs.decode(encoded)
+    except cobs.DecodeError as exc:
+        raise FrameError("bad_cobs", str(exc)) from None
+    if len(raw) < m.HEADER_BYTES + m.CRC_BYTES:
+        raise FrameError("truncated", f"{len(raw)} bytes")
+    body, crc = raw[:-2], int.from_bytes(raw[-2:], "little")
+    if crc16(body) != crc:
+        raise FrameError("bad_crc", f"got 0x{crc:04X}, computed 0x{crc16(body):04X}")
+    version, msg_id, seq = body[0], body[1], body[2]
+    if version != m.PROTOCOL_VERSION:
+        raise FrameError("wrong_version", f"version {version}, expected {m.PROTOCOL_VERSION}")
+    cls = m.MESSAGES.get(msg_id)
+    if cls is None:
+        raise FrameError("unknown_message", f"id 0x{msg_id:02X}")
+    try:
+        message = cls.unpack_payload(body[m.HEADER_BYTES :])
+    except m.LengthError:
+        raise FrameError("bad_length", f"{cls.NAME} with {len(body) - m.HEADER_BYTES} payload bytes") from None
+    return Frame(seq, message)
+
+
+def decode_frame(wire: bytes) -> Frame:
+    """Decodes one whole wire frame, which must end in its single 0x00 delimiter."""
+    if not wire.endswith(DELIMITER):
+        raise FrameError("truncated", "no 0x00 delimiter at the end")
+    body = wire[:-1]
+    if DELIMITER in body:
+        raise FrameError("bad_cobs", "0x00 inside the frame")
+    return decode_body(body)
+
+
+class FrameReassembler:
+    """Splits an arbitrary byte stream into frames; resynchronises on the next 0x00.
+
+    `feed` yields a Frame or a FrameError for every delimiter seen. A run longer than the
+    largest frame is discarded as it arrives (memory stays bounded) and reported as
+    `oversized` when its delimiter comes.
+    """
+
+    def __init__(self) -> None:
+        self._buf = bytearray()
+        self._overflow = False
+
+    def feed(self, chunk: bytes) -> Iterator[Frame | FrameError]:
+        start = 0
+        while True:
+            end = chunk.find(0, start)
+            if end < 0:
+                self._append(chunk[start:])
+                return
+            self._append(chunk[start:end])
+            if self._overflow:
+                yield FrameError("oversized", "frame longer than the maximum")
+            else:
+                try:
+                    yield decode_body(bytes(self._buf))
+                except FrameError as err:
+                    yield err
+            self._buf.clear()
+            self._overflow = False
+            start = end + 1
+
+    def _append(self, data: bytes) -> None:
+        if self._overflow:
+            return
+        self._buf += data
+        if len(self._buf) > MAX_ENCODED:
+            self._buf.clear()
+            self._overflow = True
