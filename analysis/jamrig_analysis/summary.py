@@ -1,0 +1,82 @@
+"""`analyze`: per-cycle table, per-setpoint statistics, linear fit and figures for one campaign."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from jamrig_analysis.figures import holding_force_figure, trace_figure
+from jamrig_analysis.io import CampaignData, load
+from jamrig_analysis.stats import LinearFit, linear_fit, pooled_repeat_std_n, setpoint_table
+
+TYPICAL_TRACE_KPA = 40.0
+
+
+@dataclass
+class AnalysisResult:
+    """What `analyze` computed and where it wrote it."""
+
+    data: CampaignData
+    cycles: pd.DataFrame
+    setpoints: pd.DataFrame
+    fit: LinearFit | None
+    repeat_std_n: float
+    paths: dict[str, Path] = field(default_factory=dict)
+
+
+def typical_cycle(cycles: pd.DataFrame, target_kpa: float = TYPICAL_TRACE_KPA) -> tuple[float, int]:
+    """(setpoint, repeat) of the cycle whose peak is closest to the median at the setpoint nearest target."""
+    sps = np.sort(cycles["setpoint_kpa"].unique())
+    sp = float(sps[np.argmin(np.abs(sps - target_kpa))])
+    at = cycles[cycles["setpoint_kpa"] == sp]
+    med = float(at["peak_force_n"].median())
+    row = at.iloc[int(np.argmin(np.abs(at["peak_force_n"].to_numpy() - med)))]
+    return sp, int(row["repeat"])
+
+
+def analyze(recording_path: str | Path, out_dir: str | Path) -> AnalysisResult:
+    """Analyse one recording (HDF5, trace CSV or summary CSV) and write tables, fit and figures."""
+    data = load(recording_path)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    cycles = data.cycles.sort_values(["setpoint_kpa", "repeat"]).reset_index(drop=True)
+    table = setpoint_table(cycles)
+    fit: LinearFit | None = None
+    if len(cycles) >= 3 and cycles["setpoint_kpa"].nunique() >= 2:
+        fit = linear_fit(cycles["setpoint_kpa"].to_numpy(), cycles["peak_force_n"].to_numpy())
+    rstd = pooled_repeat_std_n(cycles)
+    paths: dict[str, Path] = {}
+    paths["cycles"] = out / "cycles.csv"
+    cycles.to_csv(paths["cycles"], index=False)
+    paths["setpoints"] = out / "setpoints.csv"
+    table.to_csv(paths["setpoints"], index=False)
+    paths["fit"] = out / "fit.json"
+    fit_doc = {
+        "source": data.source,
+        "model": "peak_force_n = intercept_n + slope_n_per_kpa * setpoint_kpa (OLS over all cycles)",
+        "fit": fit.to_dict() if fit is not None else None,
+        "n_cycles": len(cycles),
+        "n_setpoints": int(table.shape[0]),
+        "repeat_std_n": None if not np.isfinite(rstd) else rstd,
+    }
+    paths["fit"].write_text(json.dumps(fit_doc, indent=2) + "\n")
+    name = Path(recording_path).name
+    paths["holding_force"] = holding_force_figure(
+        cycles, table, fit, out / "holding_force.png", title=f"holding force vs vacuum: {name}"
+    )
+    if data.has_traces:
+        sp, rep = typical_cycle(cycles)
+        tr = data.cycle_trace(sp, rep)
+        row = cycles[(cycles["setpoint_kpa"] == sp) & (cycles["repeat"] == rep)].iloc[0]
+        paths["trace"] = trace_figure(
+            tr,
+            float(row["peak_t_s"]),
+            float(row["peak_force_n"]),
+            out / "trace.png",
+            title=f"typical cycle: {sp:g} kPa, repeat {rep} ({name})",
+        )
+    return AnalysisResult(data=data, cycles=cycles, setpoints=table, fit=fit, repeat_std_n=rstd, paths=paths)
