@@ -1,0 +1,5 @@
+"""`python -m jamrig` runs the command line."""
+
+from jamrig.cli import main
+
+raise SystemExit(main())

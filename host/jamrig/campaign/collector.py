@@ -1,0 +1,165 @@
+"""Collects one cycle's telemetry and events from the link and converts them to physical units."""
+
+from __future__ import annotations
+
+import contextlib
+import queue
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from jamrig.campaign.control import RunControl
+from jamrig.link import Link, LinkError
+from jamrig.link.link import Received
+from jamrig.protocol import messages as m
+
+
+class CycleInterrupted(Exception):
+    """The cycle did not finish normally; `status` is aborted, faulted or interrupted."""
+
+    def __init__(self, status: str, reason: str, fault: str = "none") -> None:
+        super().__init__(reason)
+        self.status = status
+        self.reason = reason
+        self.fault = fault
+
+
+@dataclass
+class Calib:
+    """What turns wire units into physical ones."""
+
+    steps_per_mm: float
+    load_counts_per_n: float
+
+
+@dataclass
+class RawCycle:
+    rows: list[tuple[int, int, int, int, int, int, int]] = field(default_factory=list)
+    events: list[dict] = field(default_factory=list)
+    t0_us: int | None = None
+    result: m.CycleResult | None = None
+    fault: m.Fault | None = None
+    samples_lost: int = 0
+    last_counter: int | None = None
+
+
+def event_dict(msg: m.Message, t0_us: int | None) -> dict:
+    d: dict = {"kind": msg.NAME}
+    for name in msg.__dataclass_fields__:
+        d[name] = getattr(msg, name)
+    t_us = d.get("t_us")
+    if t_us is not None and t0_us is not None:
+        d["t_s"] = ((t_us - t0_us) & 0xFFFFFFFF) * 1e-6
+    for key, enum in (("phase", m.Phase), ("fault", m.FaultCode), ("code", m.FaultCode), ("status", m.CycleStatus)):
+        if key in d and isinstance(d[key], int):
+            with contextlib.suppress(ValueError):
+                d[key + "_name"] = enum(d[key]).name.lower()
+    return d
+
+
+class CycleCollector:
+    """Drains the link's queue for one cycle: samples, phase events, result or fault."""
+
+    def __init__(self, link: Link, control: RunControl, *, silence_s: float = 3.0,
+                 on_phase: Callable[[int], None] | None = None,
+                 on_rows: Callable[[list], None] | None = None) -> None:
+        self.link = link
+        self.control = control
+        self.silence_s = silence_s
+        self.on_phase = on_phase
+        self.on_rows = on_rows
+
+    def drain(self) -> None:
+        """Discards what arrived between cycles (idle telemetry)."""
+        while True:
+            try:
+                self.link.received.get_nowait()
+            except queue.Empty:
+                return
+
+    def collect(self, cycle_id: int, raw: RawCycle, abort: Callable[[], None]) -> RawCycle:
+        """Blocks until CYCLE_RESULT for cycle_id; raises CycleInterrupted otherwise."""
+        last_rx = time.monotonic()
+        abort_sent_s: float | None = None
+        while True:
+            if self.control.abort_requested.is_set() and abort_sent_s is None:
+                abort_sent_s = time.monotonic()
+                try:
+                    abort()
+                except LinkError as exc:
+                    raise CycleInterrupted("aborted", f"abort requested; link failed: {exc}", "aborted") from exc
+            if abort_sent_s is not None and time.monotonic() - abort_sent_s > 2.0:
+                raise CycleInterrupted("aborted", "abort requested (no CYCLE_RESULT after ABORT)", "aborted")
+            try:
+                item = self.link.received.get(timeout=0.05)
+            except queue.Empty:
+                if not self.link.alive:
+                    raise CycleInterrupted("interrupted", f"link lost: {self.link.error}") from None
+                if time.monotonic() - last_rx > self.silence_s:
+                    reason = f"link lost: device silent for {self.silence_s:g} s"
+                    raise CycleInterrupted("interrupted", reason) from None
+                continue
+            last_rx = time.monotonic()
+            self._handle(item, cycle_id, raw)
+            if raw.result is not None:
+                status = m.CycleStatus(raw.result.status)
+                if status == m.CycleStatus.COMPLETE:
+                    return raw
+                fault = m.FaultCode(raw.result.fault).name.lower()
+                if status == m.CycleStatus.ABORTED:
+                    raise CycleInterrupted("aborted", "cycle aborted", fault)
+                raise CycleInterrupted("faulted", f"device fault: {fault}", fault)
+
+    def _handle(self, item: Received, cycle_id: int, raw: RawCycle) -> None:
+        msg = item.frame.message
+        if isinstance(msg, m.Samples):
+            rows = []
+            for i, s in enumerate(msg.samples):
+                if s.phase == 0 or raw.t0_us is None:
+                    continue
+                counter = (msg.first_counter + i) & 0xFFFFFFFF
+                if raw.last_counter is not None:
+                    gap = (counter - raw.last_counter - 1) & 0xFFFFFFFF
+                    if gap < 0x80000000:
+                        raw.samples_lost += gap
+                raw.last_counter = counter
+                rows.append((counter, s.t_us, s.position_steps, s.vacuum_pa, s.load_counts, s.phase, s.flags))
+            raw.rows.extend(rows)
+            if rows and self.on_rows is not None:
+                self.on_rows(rows)
+            return
+        if isinstance(msg, m.PhaseEvent):
+            if msg.cycle_id != cycle_id:
+                return
+            if msg.phase == m.Phase.HOME and msg.entered and raw.t0_us is None:
+                raw.t0_us = msg.t_us
+            if msg.entered and self.on_phase is not None:
+                self.on_phase(msg.phase)
+        elif isinstance(msg, m.CycleResult):
+            if msg.cycle_id != cycle_id:
+                return
+            raw.result = msg
+        elif isinstance(msg, m.Fault):
+            raw.fault = msg
+        raw.events.append(event_dict(msg, raw.t0_us))
+
+
+def rows_to_traces(rows: list | np.ndarray, t0_us: int, calib: Calib) -> dict[str, np.ndarray]:
+    """Columns of RECORDING.md from raw sample rows (counter, t_us, steps, Pa, counts, phase, flags)."""
+    a = np.asarray(rows, dtype=np.int64).reshape(-1, 7)
+    t_us = a[:, 1]
+    dt = (t_us - t0_us) & 0xFFFFFFFF  # device clock wraps every 71.6 min
+    return {
+        "t_s": dt * 1e-6,
+        "position_mm": a[:, 2] / calib.steps_per_mm,
+        "pressure_kpa": a[:, 3] / 1000.0,
+        "force_n": a[:, 4] / calib.load_counts_per_n,
+        "phase": a[:, 5],
+        "load_counts": a[:, 4],
+        "position_steps": a[:, 2],
+        "vacuum_pa": a[:, 3],
+        "sample_counter": a[:, 0],
+        "flags": a[:, 6],
+    }

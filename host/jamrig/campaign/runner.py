@@ -1,0 +1,158 @@
+"""Runs a whole campaign into a recording: plan, progress, Ctrl-C semantics, interruption and resume."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from jamrig.campaign.collector import Calib, CycleInterrupted, rows_to_traces
+from jamrig.campaign.config import Campaign, load_campaign, parse_campaign
+from jamrig.campaign.control import RunControl
+from jamrig.campaign.plan import PlannedCycle, make_plan
+from jamrig.campaign.session import Session, now_iso
+from jamrig.link import LinkError
+from jamrig.recording import CycleData, RecordingWriter, read_recording
+from jamrig.recording.writer import read_journal
+
+
+@dataclass
+class Progress:
+    """What a progress display shows; the runner updates it and calls `on_progress`."""
+
+    total: int
+    done: int = 0
+    setpoint_kpa: float = float("nan")
+    repeat: int = 0
+    phase: int = 0
+    last_peak_force_n: float = float("nan")
+    started_s: float = field(default_factory=time.monotonic)
+
+    @property
+    def elapsed_s(self) -> float:
+        return time.monotonic() - self.started_s
+
+    @property
+    def eta_s(self) -> float:
+        return float("nan") if self.done == 0 else self.elapsed_s / self.done * (self.total - self.done)
+
+
+@dataclass
+class RunResult:
+    path: Path
+    ended: str
+    cycles: list[CycleData]
+    link: dict[str, float]
+
+
+def _recover_journal(writer: RecordingWriter, calib: Calib) -> CycleData | None:
+    """A journal left by a killed run becomes an `interrupted` cycle (never merged with the repeat)."""
+    found = read_journal(writer.journal_path)
+    if found is None:
+        return None
+    head, rows = found
+    arr = [tuple(int(x) for x in r) for r in rows.tolist()]
+    t0 = arr[0][1] if arr else 0
+    return CycleData(plan_index=int(head["plan_index"]), setpoint_kpa=float(head["setpoint_kpa"]),
+                     repeat=int(head["repeat"]), status="interrupted", started=str(head["started"]),
+                     fault="none", traces=rows_to_traces(arr, t0, calib),
+                     events=[{"kind": "journal_recovered", "samples": len(arr)}])
+
+
+def run_campaign(
+    campaign: Campaign | str | Path | None,
+    out: str | Path,
+    *,
+    backend: str = "sim",
+    port: str | None = None,
+    baudrate: int = 115200,
+    resume: bool = False,
+    control: RunControl | None = None,
+    on_progress: Callable[[Progress], None] | None = None,
+    effects: Any = None,
+    seed: int = 0,
+    realtime: bool = False,
+) -> RunResult:
+    """Runs (or resumes) a campaign; returns how it ended. The file stays valid whatever happens."""
+    control = control or RunControl()
+    out = Path(out)
+    done_indices: set[int] = set()
+    if resume:
+        rec = read_recording(out, traces=False)
+        campaign = parse_campaign(str(rec.attrs["campaign_toml"]), f"{out}:campaign_toml")
+        plan = [PlannedCycle(**p) for p in rec.plan]
+        order_seed = int(rec.attrs.get("order_seed", -1))
+        done_indices = rec.completed_plan_indices()
+    else:
+        if not isinstance(campaign, Campaign):
+            campaign = load_campaign(campaign)  # type: ignore[arg-type]
+        plan, order_seed = make_plan(campaign)
+    # validation passed: only now does anything move
+    session = Session.connect(backend, campaign, port=port, baudrate=baudrate, effects=effects, seed=seed,
+                              realtime=realtime, control=control)
+    progress = Progress(total=len(plan), done=len(done_indices))
+    cycles: list[CycleData] = []
+    ended = "complete"
+    try:
+        if resume:
+            writer = RecordingWriter(out)
+            session.writer = writer
+            recovered = _recover_journal(writer, session.calib)
+            if recovered is not None:
+                writer.add_cycle(recovered, run_events=[{"kind": "journal_recovered", "time": now_iso(),
+                                                         "plan_index": recovered.plan_index}])
+            writer.finish("running", run_events=[{"kind": "resume", "time": now_iso(),
+                                                  "completed": len(done_indices)}])
+        else:
+            session.open_recording(out, plan, order_seed)
+            writer = session.writer  # type: ignore[assignment]
+        assert writer is not None
+
+        def on_phase(phase: int) -> None:
+            progress.phase = phase
+            if on_progress:
+                on_progress(progress)
+
+        session.on_phase = on_phase
+        for pc in plan:
+            if pc.index in done_indices:
+                continue
+            if control.stop_requested.is_set():
+                ended = "aborted" if control.abort_requested.is_set() else "stopped"
+                break
+            progress.setpoint_kpa, progress.repeat, progress.phase = pc.setpoint_kpa, pc.repeat, 0
+            if on_progress:
+                on_progress(progress)
+            try:
+                cycle = session.run_cycle(pc.setpoint_kpa, pc.repeat, plan_index=pc.index)
+            except CycleInterrupted as exc:
+                cycles.append(exc.cycle)  # type: ignore[attr-defined]
+                ended = "aborted" if exc.status == "aborted" else f"interrupted: {exc.reason}"
+                break
+            cycles.append(cycle)
+            progress.done += 1
+            progress.last_peak_force_n = cycle.peak_force_n
+            if on_progress:
+                on_progress(progress)
+        else:
+            if control.stop_requested.is_set() and progress.done < progress.total:
+                ended = "stopped"
+        writer.finish(ended, session.link.stats.snapshot(), [{"kind": "end", "time": now_iso(), "ended": ended}])
+    except LinkError as exc:
+        ended = f"interrupted: link lost: {exc}"
+        if session.writer is not None:
+            session.writer.finish(ended, session.link.stats.snapshot())
+        raise
+    finally:
+        session.close()
+    return RunResult(out, ended, cycles, session.link.stats.snapshot())
+
+
+def remaining(out: str | Path) -> int:
+    rec = read_recording(out, traces=False)
+    return len(rec.plan) - len(rec.completed_plan_indices())
+
+
+__all__ = ["Progress", "RunResult", "remaining", "run_campaign"]

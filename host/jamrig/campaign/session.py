@@ -1,0 +1,247 @@
+"""Session: the scripted API — connect to a backend, configure, run cycles, record them."""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from jamrig import __version__
+from jamrig.backends import Backend, open_backend
+from jamrig.campaign.collector import Calib, CycleCollector, CycleInterrupted, RawCycle, rows_to_traces
+from jamrig.campaign.config import Campaign, parse_campaign
+from jamrig.campaign.control import RunControl
+from jamrig.campaign.plan import PlannedCycle, plan_to_json
+from jamrig.device import Device, DeviceInfo
+from jamrig.link import Link, LinkError
+from jamrig.protocol import messages as m
+from jamrig.recording import CycleData, RecordingWriter, RunMeta
+
+DEFAULT_CAMPAIGN = 'name = "scripted"\n'
+
+
+def now_iso() -> str:
+    return dt.datetime.now(dt.UTC).isoformat(timespec="milliseconds")
+
+
+def device_config(c: Campaign, sample_rate_hz: int | None = None) -> m.DeviceConfig:
+    cal, va, acq = c.calibration, c.vacuum, c.acquisition
+    return m.DeviceConfig(
+        steps_per_mm=cal.steps_per_mm,
+        max_speed_um_s=round(cal.max_speed_mm_s * 1000),
+        accel_um_s2=round(cal.accel_mm_s2 * 1000),
+        travel_um=round(cal.travel_mm * 1000),
+        home_speed_um_s=round(cal.home_speed_mm_s * 1000),
+        max_vacuum_pa=round(va.trip_kpa * 1000),
+        pressure_tolerance_pa=round(va.tolerance_kpa * 1000),
+        pressure_timeout_ms=round(va.timeout_s * 1000),
+        heartbeat_timeout_ms=round(acq.heartbeat_timeout_s * 1000),
+        sample_rate_hz=sample_rate_hz if sample_rate_hz is not None else acq.sample_rate_hz,
+        load_counts_per_n=cal.load_counts_per_n,
+        load_rated_n=cal.load_rated_n,
+        hx711_rate_hz=acq.hx711_rate_hz,
+    )
+
+
+@dataclass(frozen=True)
+class CycleOptions:
+    """Per-cycle overrides of the campaign's motion and vacuum settings."""
+
+    lift_speed_mm_s: float | None = None
+    down_speed_mm_s: float | None = None
+    settle_s: float | None = None
+    conditioning: bool = True
+
+
+def cycle_params(c: Campaign, setpoint_kpa: float, cycle_id: int, opts: CycleOptions) -> m.CycleParams:
+    mo, va = c.motion, c.vacuum
+    return m.CycleParams(
+        target_vacuum_pa=round(setpoint_kpa * 1000),
+        down_speed_um_s=round((opts.down_speed_mm_s or mo.down_speed_mm_s) * 1000),
+        lift_speed_um_s=round((opts.lift_speed_mm_s or mo.lift_speed_mm_s) * 1000),
+        contact_depth_um=round(mo.approach_travel_mm * 1000),
+        lift_travel_um=round(mo.lift_travel_mm * 1000),
+        settle_ms=round((va.settle_s if opts.settle_s is None else opts.settle_s) * 1000),
+        conditioning_pa=round(va.conditioning_kpa * 1000),
+        conditioning_pulses=va.conditioning_pulses if opts.conditioning else 0,
+        reapply_count=va.reapply_count,
+        cycle_id=cycle_id & 0xFFFF,
+    )
+
+
+class Session:
+    """A connected, configured device. Use as a context manager; `close()` leaves the rig safe.
+
+    >>> with Session.connect("sim", campaign) as s:          # doctest: +SKIP
+    ...     cycle = s.run_cycle(40.0)
+    ...     print(cycle.peak_force_n)
+    """
+
+    def __init__(self, backend: Backend, campaign: Campaign, control: RunControl | None = None) -> None:
+        self.backend = backend
+        self.campaign = campaign
+        self.control = control or RunControl()
+        self.link = Link(backend.url, baudrate=backend.baudrate)
+        self.device = Device(self.link)
+        self.info: DeviceInfo | None = None
+        self.config: m.DeviceConfig | None = None
+        self.writer: RecordingWriter | None = None
+        self.on_phase: Any = None
+        self.on_rows: Any = None
+        self._cycle_counter = 0
+
+    @classmethod
+    def connect(cls, backend: str = "sim", campaign: Campaign | str | Path | None = None, *, port: str | None = None,
+                baudrate: int = 115200, effects: Any = None, seed: int = 0, realtime: bool = False,
+                control: RunControl | None = None) -> Session:
+        """Opens a backend, does the handshake and pushes the campaign's configuration."""
+        if campaign is None:
+            campaign = parse_campaign(DEFAULT_CAMPAIGN)
+        elif not isinstance(campaign, Campaign):
+            from jamrig.campaign.config import load_campaign
+
+            campaign = load_campaign(campaign)
+        be = open_backend(backend, campaign, port=port, baudrate=baudrate, effects=effects, seed=seed,
+                          realtime=realtime)
+        try:
+            s = cls(be, campaign, control)
+        except Exception:
+            be.close()
+            raise
+        try:
+            s.handshake()
+            s.configure()
+        except Exception:
+            s.close()
+            raise
+        return s
+
+    def handshake(self) -> DeviceInfo:
+        self.info = self.device.hello()
+        return self.info
+
+    def configure(self, sample_rate_hz: int | None = None) -> m.DeviceConfig:
+        assert self.info is not None
+        cfg = device_config(self.campaign, sample_rate_hz)
+        if cfg.sample_rate_hz > self.info.max_sample_rate_hz:
+            raise ValueError(f"acquisition.sample_rate_hz = {cfg.sample_rate_hz}: above the device maximum of "
+                             f"{self.info.max_sample_rate_hz} Hz")
+        st = self.device.status()
+        if st.state == m.State.FAULTED:
+            self.device.clear_fault()
+        self.device.set_config(cfg)
+        self.config = self.device.get_config()
+        hb = cfg.heartbeat_timeout_ms / 1000.0
+        if hb > 0:
+            self.device.start_heartbeat(max(0.05, hb / 4))
+        return self.config
+
+    @property
+    def calib(self) -> Calib:
+        assert self.config is not None
+        return Calib(self.config.steps_per_mm, self.config.load_counts_per_n)
+
+    # ------------------------------------------------------------------ recording
+
+    def open_recording(self, path: str | Path, plan: list[PlannedCycle] | None = None, order_seed: int = -1) -> None:
+        """Creates the recording file; every later cycle is added to it."""
+        assert self.info is not None and self.config is not None
+        writer = RecordingWriter(path)
+        writer.create(self.run_meta(plan or [], order_seed), self.link.stats.snapshot())
+        writer.log([{"kind": "start", "time": now_iso(), "backend": self.backend.name}])
+        self.writer = writer
+
+    def run_meta(self, plan: list[PlannedCycle], order_seed: int) -> RunMeta:
+        assert self.info is not None and self.config is not None
+        return RunMeta(
+            created=now_iso(), host_version=__version__, firmware_version=self.info.firmware_version,
+            protocol_schema_hash=f"0x{self.info.schema_hash:08X}", device_kind=self.info.device_kind,
+            backend=self.backend.name, campaign_toml=self.campaign.source_text, campaign_name=self.campaign.name,
+            order_seed=order_seed, calibration=json.dumps(asdict(self.config)),
+            plan=json.dumps(plan_to_json(plan)),
+        )
+
+    # ------------------------------------------------------------------ cycles
+
+    def run_cycle(self, setpoint_kpa: float, repeat: int = 1, *, plan_index: int | None = None,
+                  options: CycleOptions | None = None) -> CycleData:
+        """Runs one six-phase cycle and returns it with its peak force (recorded if a file is open).
+
+        Raises CycleInterrupted (after recording the partial cycle) when the cycle is aborted,
+        faulted or the link is lost; the rig is then in the safe state.
+        """
+        if self.info is not None and setpoint_kpa > self.info.max_vacuum_kpa:
+            raise ValueError(f"setpoint {setpoint_kpa:g} kPa above the device maximum {self.info.max_vacuum_kpa:g} kPa")
+        self._cycle_counter += 1
+        index = plan_index if plan_index is not None else self._cycle_counter
+        params = cycle_params(self.campaign, setpoint_kpa, index, options or CycleOptions())
+        collector = CycleCollector(self.link, self.control, on_phase=self.on_phase, on_rows=self._journal_rows)
+        started = now_iso()
+        raw = RawCycle()
+        if self.writer is not None:
+            self.writer.begin_journal(index, setpoint_kpa, repeat, started)
+        collector.drain()
+        try:
+            self.device.run_cycle(params)
+            collector.collect(params.cycle_id, raw, self.device.abort)
+        except (CycleInterrupted, LinkError) as exc:
+            if isinstance(exc, LinkError):
+                exc = CycleInterrupted("interrupted", f"link lost: {exc}")
+            self.device.safe_state()
+            cycle = self._make_cycle(raw, index, setpoint_kpa, repeat, started, exc.status, exc.fault)
+            if self.writer is not None:
+                self.writer.add_cycle(cycle, self.link.stats.snapshot(),
+                                      [{"kind": "cycle_" + exc.status, "time": now_iso(), "plan_index": index,
+                                        "reason": exc.reason}])
+            exc.cycle = cycle  # type: ignore[attr-defined]
+            raise exc from None
+        cycle = self._make_cycle(raw, index, setpoint_kpa, repeat, started, "complete", "none")
+        if self.writer is not None:
+            self.writer.add_cycle(cycle, self.link.stats.snapshot())
+        return cycle
+
+    def _journal_rows(self, rows: list) -> None:
+        if self.writer is not None:
+            self.writer.journal_samples(rows)
+        if self.on_rows is not None:
+            self.on_rows(rows)
+
+    def _make_cycle(self, raw: RawCycle, index: int, setpoint_kpa: float, repeat: int, started: str,
+                    status: str, fault: str) -> CycleData:
+        from jamrig_analysis.peaks import extract_peak
+
+        t0 = raw.t0_us if raw.t0_us is not None else (raw.rows[0][1] if raw.rows else 0)
+        traces = rows_to_traces(raw.rows, t0, self.calib)
+        cycle = CycleData(plan_index=index, setpoint_kpa=setpoint_kpa, repeat=repeat, status=status,
+                          started=started, fault=fault, samples_lost=raw.samples_lost, traces=traces,
+                          events=raw.events)
+        if raw.result is not None:
+            cycle.firmware_peak_force_n = raw.result.peak_counts / self.calib.load_counts_per_n
+        if status == "complete" and np.any(traces["phase"] == 6):
+            peak = extract_peak(traces["t_s"], traces["position_mm"], traces["force_n"], traces["phase"])
+            cycle.peak_force_n = peak.peak_force_n
+            cycle.peak_position_mm = peak.peak_position_mm
+            cycle.release_displacement_mm = peak.release_displacement_mm
+        return cycle
+
+    # ------------------------------------------------------------------ shutdown
+
+    def close(self) -> None:
+        """Stops the heartbeat, leaves the rig in the safe state, closes link and backend."""
+        try:
+            self.device.stop_heartbeat()
+            if self.link.alive:
+                self.device.safe_state()
+        finally:
+            self.link.close()
+            self.backend.close()
+
+    def __enter__(self) -> Session:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,249 @@
+"""The `jamrig` command line: run, resume, status, ports, export, analyze, reconcile, demo, firmware."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from jamrig import __version__
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+
+
+def _cmd_run(a: argparse.Namespace) -> int:
+    from jamrig.campaign import CampaignError, load_campaign
+    from jamrig.campaign.control import RunControl, sigint_control
+    from jamrig.campaign.runner import run_campaign
+    from jamrig.progress import TerminalProgress
+    from jamrig.recording import read_recording
+
+    if a.resume:
+        out = Path(a.resume)
+        rec = read_recording(out, traces=False)
+        total = len(rec.plan)
+        campaign = None
+    else:
+        if not a.campaign or not a.out:
+            print("jamrig run: give CAMPAIGN.toml and --out FILE.h5 (or --resume FILE.h5)", file=sys.stderr)
+            return 2
+        try:
+            campaign = load_campaign(a.campaign)
+        except CampaignError as exc:
+            print(f"jamrig run: invalid campaign, nothing was moved.\n{exc}", file=sys.stderr)
+            return 2
+        out = Path(a.out)
+        if out.exists():
+            print(f"jamrig run: {out} exists; use --resume {out} to continue it, or another --out", file=sys.stderr)
+            return 2
+        total = campaign.n_cycles
+    control = RunControl()
+    bar = TerminalProgress(total, enabled=None if not a.quiet else False)
+
+    def notify(what: str) -> None:
+        msg = ("Ctrl-C: finishing this cycle, then stopping (press again to abort now)" if what == "stop"
+               else "Ctrl-C again: aborting now, rig to the safe state")
+        print(f"\n{msg}", file=sys.stderr, flush=True)
+
+    with sigint_control(control, notify):
+        try:
+            result = run_campaign(campaign, out, backend=a.backend, port=a.port, baudrate=a.baud,
+                                  resume=bool(a.resume), control=control, on_progress=bar, seed=a.seed)
+        finally:
+            bar.close()
+    _print_summary(result)
+    return 0 if result.ended in ("complete", "stopped") else 1
+
+
+def _print_summary(result: object) -> None:
+    from jamrig.recording import read_recording
+
+    rec = read_recording(result.path, traces=False)  # type: ignore[attr-defined]
+    done = rec.complete()
+    print(f"recording: {rec.path}")
+    print(f"ended: {rec.ended}; {len(done)} of {len(rec.plan)} planned cycles complete")
+    link = rec.link
+    print("link: " + ", ".join(f"{k} {int(link.get(k, 0))}" for k in
+                               ("frames_ok", "crc_errors", "retransmits", "samples_lost", "events_lost")))
+    by_sp: dict[float, list[float]] = {}
+    for c in done:
+        by_sp.setdefault(c.setpoint_kpa, []).append(c.peak_force_n)
+    if by_sp:
+        import numpy as np
+
+        print(f"{'vacuum kPa':>10} {'n':>3} {'median N':>9} {'std N':>7}")
+        for sp in sorted(by_sp):
+            v = np.asarray(by_sp[sp])
+            print(f"{sp:10.1f} {len(v):3d} {np.median(v):9.3f} {np.std(v, ddof=1) if len(v) > 1 else 0.0:7.3f}")
+    if rec.ended.startswith(("interrupted", "aborted", "stopped")):
+        print(f"resume with: jamrig run --resume {rec.path}")
+
+
+def _cmd_ports(a: argparse.Namespace) -> int:
+    from serial.tools import list_ports
+
+    ports = list(list_ports.comports())
+    if not ports:
+        print("no serial ports found")
+    for p in ports:
+        print(f"{p.device}\t{p.description}\t{p.hwid}")
+    return 0
+
+
+def _cmd_status(a: argparse.Namespace) -> int:
+    from jamrig.campaign.session import Session
+    from jamrig.protocol import messages as m
+
+    with Session.connect(a.backend, None, port=a.port, baudrate=a.baud) as s:
+        info, st, cfg = s.info, s.device.status(), s.config
+        assert info is not None and cfg is not None
+        print(f"device: {info.device_kind}, firmware {info.firmware_version}, protocol {info.protocol_version}, "
+              f"schema 0x{info.schema_hash:08X}")
+        print(f"limits: max vacuum {info.max_vacuum_kpa:g} kPa, travel {info.travel_mm:g} mm, "
+              f"max sample rate {info.max_sample_rate_hz} Hz, {info.samples_per_frame} samples/frame")
+        flags = [f.name.lower() for f in m.Flag if st.flags & f]
+        print(f"state: {m.State(st.state).name.lower()}, phase {st.phase}, fault "
+              f"{m.FaultCode(st.fault).name.lower()}, flags {','.join(flags) or '-'}")
+        print(f"position {st.position_steps / cfg.steps_per_mm:.3f} mm, vacuum {st.vacuum_pa / 1000:.2f} kPa, "
+              f"load {st.load_counts} counts; uptime {st.uptime_ms / 1000:.1f} s, "
+              f"commands {st.commands_executed}, dropped samples {st.samples_dropped}, bad frames {st.frames_bad}")
+    return 0
+
+
+def _cmd_export(a: argparse.Namespace) -> int:
+    from jamrig.recording import read_recording
+
+    rec = read_recording(a.recording)
+    if not a.csv and not a.summary:
+        print("jamrig export: give --csv OUT.csv and/or --summary OUT.csv", file=sys.stderr)
+        return 2
+    if a.csv:
+        Path(a.csv).parent.mkdir(parents=True, exist_ok=True)
+        rec.trace_frame().to_csv(a.csv, index=False)
+        print(f"wrote {a.csv}")
+    if a.summary:
+        Path(a.summary).parent.mkdir(parents=True, exist_ok=True)
+        rec.summary_frame().to_csv(a.summary, index=False)
+        print(f"wrote {a.summary}")
+    return 0
+
+
+def _cmd_analyze(a: argparse.Namespace) -> int:
+    from jamrig_analysis.summary import analyze
+
+    result = analyze(Path(a.recording), Path(a.out))
+    for line in result.describe():
+        print(line)
+    return 0
+
+
+def _cmd_reconcile(a: argparse.Namespace) -> int:
+    from jamrig_analysis.reconcile import reconcile, verdict_lines
+
+    report = reconcile(Path(a.sim), Path(a.real), Path(a.out))
+    for line in verdict_lines(report):
+        print(line)
+    return 0
+
+
+def _cmd_reconcile_bench(a: argparse.Namespace) -> int:
+    from jamrig_analysis.reconcile.bench import reconcile_bench
+
+    result = reconcile_bench(a.trials, a.seed, Path(a.out))
+    print(result)
+    return 0
+
+
+def _cmd_demo(a: argparse.Namespace) -> int:
+    from jamrig.demo import demo
+
+    return demo(Path(a.out))
+
+
+def _cmd_firmware(a: argparse.Namespace) -> int:
+    from jamrig import firmware_flash
+
+    if a.action == "build":
+        firmware_flash.build_firmware()
+        return 0
+    if not a.port:
+        print("jamrig firmware flash: give --port PORT (see `jamrig ports`)", file=sys.stderr)
+        return 2
+    firmware_flash.flash(a.port, Path(a.hex))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="jamrig", description="Control, acquisition and analysis for granular "
+                                "(jamming) gripper test rigs.")
+    p.add_argument("--version", action="version", version=f"jamrig {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def backend_args(sp: argparse.ArgumentParser) -> None:
+        sp.add_argument("--backend", choices=["sim", "serial"], default="sim",
+                        help="sim: simulated rig over a pty; serial: a real device on --port")
+        sp.add_argument("--port", help="serial port (e.g. /dev/ttyACM0) or pyserial URL")
+        sp.add_argument("--baud", type=int, default=115200, help="baud rate (default 115200)")
+
+    r = sub.add_parser("run", help="run a campaign into a recording (or --resume one)")
+    r.add_argument("campaign", nargs="?", help="campaign TOML file")
+    r.add_argument("--out", help="recording to write (FILE.h5)")
+    r.add_argument("--resume", metavar="FILE.h5", help="continue an interrupted recording at its first "
+                   "incomplete cycle")
+    r.add_argument("--seed", type=int, default=0, help="simulated rig's random seed")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    backend_args(r)
+    r.set_defaults(func=_cmd_run)
+
+    s = sub.add_parser("status", help="talk to a device and print its info and state")
+    backend_args(s)
+    s.set_defaults(func=_cmd_status)
+
+    sub.add_parser("ports", help="list serial ports").set_defaults(func=_cmd_ports)
+
+    e = sub.add_parser("export", help="export a recording as CSV")
+    e.add_argument("recording")
+    e.add_argument("--csv", help="long trace CSV: setpoint_kpa,repeat,t_s,position_mm,pressure_kpa,force_n,phase")
+    e.add_argument("--summary", help="summary CSV: setpoint_kpa,repeat,peak_force_n")
+    e.set_defaults(func=_cmd_export)
+
+    an = sub.add_parser("analyze", help="peak forces, per-setpoint statistics, fit and figures")
+    an.add_argument("recording")
+    an.add_argument("--out", required=True, help="output folder")
+    an.set_defaults(func=_cmd_analyze)
+
+    rc = sub.add_parser("reconcile", help="locate and explain where a simulation and a recording disagree")
+    rc.add_argument("--sim", required=True, help="simulation: recording .h5, trace CSV or summary CSV")
+    rc.add_argument("--real", required=True, help="measurement: recording .h5, trace CSV or summary CSV")
+    rc.add_argument("--out", required=True, help="output folder for report.json, report.md and figures")
+    rc.set_defaults(func=_cmd_reconcile)
+
+    rb = sub.add_parser("reconcile-bench", help="score reconcile on blind cases made with the simulated rig")
+    rb.add_argument("--trials", type=int, default=200)
+    rb.add_argument("--seed", type=int, default=1)
+    rb.add_argument("--out", required=True)
+    rb.set_defaults(func=_cmd_reconcile_bench)
+
+    d = sub.add_parser("demo", help="smoke campaign on the simulated rig, analysed, with its report")
+    d.add_argument("--out", default="build/demo")
+    d.set_defaults(func=_cmd_demo)
+
+    fw = sub.add_parser("firmware", help="build or flash the Uno firmware")
+    fw.add_argument("action", choices=["build", "flash"])
+    fw.add_argument("--port", help="serial port of the Uno")
+    fw.add_argument("--hex", default=str(Path(__file__).resolve().parents[2] / "firmware/build/uno/firmware.hex"))
+    fw.set_defaults(func=_cmd_firmware)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    from jamrig.campaign import CampaignError
+    from jamrig.link import LinkError
+    from jamrig.recording import RecordingError
+
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except (CampaignError, RecordingError, LinkError, FileExistsError, ValueError, OSError) as exc:
+        print(f"jamrig {args.command}: {exc}", file=sys.stderr)
+        return 1

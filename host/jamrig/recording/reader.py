@@ -1,0 +1,103 @@
+"""Reads recordings into memory, with clear errors for files that are not jamrig recordings."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pandas as pd
+
+from jamrig.recording.model import SCHEMA, TRACE_COLUMNS, CycleData
+
+TRACE_CSV_COLUMNS = ["setpoint_kpa", "repeat", "t_s", "position_mm", "pressure_kpa", "force_n", "phase"]
+SUMMARY_CSV_COLUMNS = ["setpoint_kpa", "repeat", "peak_force_n"]
+
+
+class RecordingError(ValueError):
+    """The file is missing, unreadable or not a jamrig recording."""
+
+
+@dataclass
+class Recording:
+    path: Path
+    attrs: dict[str, object]
+    cycles: list[CycleData]
+    link: dict[str, float] = field(default_factory=dict)
+    run_events: list[dict] = field(default_factory=list)
+
+    @property
+    def plan(self) -> list[dict]:
+        return json.loads(str(self.attrs.get("plan", "[]")))
+
+    @property
+    def ended(self) -> str:
+        return str(self.attrs.get("ended", ""))
+
+    def complete(self) -> list[CycleData]:
+        return [c for c in self.cycles if c.status == "complete"]
+
+    def completed_plan_indices(self) -> set[int]:
+        return {c.plan_index for c in self.complete()}
+
+    def trace_frame(self) -> pd.DataFrame:
+        """Long trace table of the complete cycles (the `jamrig export --csv` columns)."""
+        parts = []
+        for c in self.complete():
+            n = c.n_samples
+            parts.append(pd.DataFrame({
+                "setpoint_kpa": np.full(n, c.setpoint_kpa), "repeat": np.full(n, c.repeat, dtype=int),
+                "t_s": c.traces["t_s"], "position_mm": c.traces["position_mm"],
+                "pressure_kpa": c.traces["pressure_kpa"], "force_n": c.traces["force_n"],
+                "phase": c.traces["phase"].astype(int),
+            }))
+        if not parts:
+            return pd.DataFrame({k: [] for k in TRACE_CSV_COLUMNS})
+        return pd.concat(parts, ignore_index=True)[TRACE_CSV_COLUMNS]
+
+    def summary_frame(self) -> pd.DataFrame:
+        rows = [(c.setpoint_kpa, c.repeat, c.peak_force_n) for c in self.complete()]
+        return pd.DataFrame(rows, columns=SUMMARY_CSV_COLUMNS)
+
+
+def _text(ds: h5py.Dataset) -> str:
+    v = ds[()]
+    return v.decode() if isinstance(v, bytes) else str(v)
+
+
+def _lines(text: str) -> list[dict]:
+    return [json.loads(line) for line in text.splitlines() if line.strip()]
+
+
+def read_recording(path: str | Path, traces: bool = True) -> Recording:
+    p = Path(path)
+    if not p.exists():
+        raise RecordingError(f"{p}: no such file")
+    try:
+        f = h5py.File(p, "r")
+    except OSError as exc:
+        raise RecordingError(f"{p}: not an HDF5 file ({exc})") from None
+    with f:
+        schema = f.attrs.get("schema")
+        if schema != SCHEMA:
+            raise RecordingError(f"{p}: schema attribute is {schema!r}, expected {SCHEMA!r}")
+        attrs = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in f.attrs.items()}
+        cycles = []
+        for name in sorted(f["cycles"]):
+            g = f["cycles"][name]
+            a = g.attrs
+            data = {col: g[col][()] for col in TRACE_COLUMNS if traces and col in g}
+            cycles.append(CycleData(
+                plan_index=int(a["plan_index"]), setpoint_kpa=float(a["setpoint_kpa"]), repeat=int(a["repeat"]),
+                status=str(a["status"]), started=str(a["started"]), fault=str(a.get("fault", "none")),
+                peak_force_n=float(a["peak_force_n"]), peak_position_mm=float(a["peak_position_mm"]),
+                release_displacement_mm=float(a["release_displacement_mm"]),
+                firmware_peak_force_n=float(a.get("firmware_peak_force_n", np.nan)),
+                samples_lost=int(a.get("samples_lost", 0)), traces=data,
+                events=_lines(_text(g["events"])) if "events" in g else [],
+            ))
+        link = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in f["link"].attrs.items()}
+        run_events = _lines(_text(f["run_events"])) if "run_events" in f else []
+    return Recording(p, attrs, cycles, link, run_events)
