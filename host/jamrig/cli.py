@@ -132,8 +132,11 @@ def _cmd_analyze(a: argparse.Namespace) -> int:
     from jamrig_analysis.summary import analyze
 
     result = analyze(Path(a.recording), Path(a.out))
-    for line in result.describe():
-        print(line)
+    print(result.setpoints.to_string(index=False))
+    if result.fit is not None:
+        print(f"linear fit: {result.fit.equation()}")
+    for p in result.paths.values():
+        print(f"wrote {p}")
     return 0
 
 
