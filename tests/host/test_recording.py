@@ -21,6 +21,7 @@ from jamrig.recording.writer import read_journal
 WRITER_SCRIPT = r"""
 import sys, numpy as np
 from jamrig.recording import CycleData, RecordingWriter, RunMeta
+from jamrig.recording.model import TRACE_COLUMNS
 path = sys.argv[1]
 w = RecordingWriter(path)
 w.create(RunMeta(created="t", host_version="0", firmware_version="0.1.0", protocol_schema_hash="0x0",
@@ -32,8 +33,7 @@ for i in range(1, 10000):
     w.begin_journal(i, 10.0, i, "t")
     w.journal_samples([(k, k, k, k, k, 6, 0) for k in range(100)])
     w.add_cycle(CycleData(plan_index=i, setpoint_kpa=10.0, repeat=i, status="complete", started="t",
-                          traces={"t_s": np.arange(n) * 0.01, "force_n": np.full(n, float(i)),
-                                  "phase": np.full(n, 6)}))
+                          traces={**{c: np.zeros(n) for c in TRACE_COLUMNS}, "force_n": np.full(n, float(i))}))
     print("added", i, flush=True)
 """
 
