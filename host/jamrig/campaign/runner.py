@@ -14,6 +14,7 @@ from jamrig.campaign.control import RunControl
 from jamrig.campaign.plan import PlannedCycle, make_plan
 from jamrig.campaign.session import Session, now_iso
 from jamrig.link import LinkError
+from jamrig.link.faults import FaultSpec
 from jamrig.recording import CycleData, RecordingWriter, read_recording
 from jamrig.recording.writer import read_journal
 
@@ -45,12 +46,18 @@ class RunResult:
     ended: str
     cycles: list[CycleData]
     link: dict[str, float]
+    sim_truth: Any = None  # the simulated rig's true values per cycle (sim backend only)
 
 
-def _recover_journal(writer: RecordingWriter, calib: Calib) -> CycleData | None:
-    """A journal left by a killed run becomes an `interrupted` cycle (never merged with the repeat)."""
+def _recover_journal(writer: RecordingWriter, calib: Calib, done: set[int]) -> CycleData | None:
+    """A journal left by a killed run becomes an `interrupted` cycle (never merged with the repeat).
+
+    A journal of a cycle that is already in the file (killed between commit and journal removal)
+    holds nothing new and is dropped.
+    """
     found = read_journal(writer.journal_path)
-    if found is None:
+    if found is None or int(found[0]["plan_index"]) in done:
+        writer.discard_journal()
         return None
     head, rows = found
     arr = [tuple(int(x) for x in r) for r in rows.tolist()]
@@ -74,6 +81,8 @@ def run_campaign(
     effects: Any = None,
     seed: int = 0,
     realtime: bool = False,
+    link_faults: FaultSpec | None = None,
+    on_session: Callable[[Session], None] | None = None,
 ) -> RunResult:
     """Runs (or resumes) a campaign; returns how it ended. The file stays valid whatever happens."""
     control = control or RunControl()
@@ -91,7 +100,9 @@ def run_campaign(
         plan, order_seed = make_plan(campaign)
     # validation passed: only now does anything move
     session = Session.connect(backend, campaign, port=port, baudrate=baudrate, effects=effects, seed=seed,
-                              realtime=realtime, control=control)
+                              realtime=realtime, control=control, link_faults=link_faults)
+    if on_session is not None:
+        on_session(session)
     progress = Progress(total=len(plan), done=len(done_indices))
     cycles: list[CycleData] = []
     ended = "complete"
@@ -99,7 +110,7 @@ def run_campaign(
         if resume:
             writer = RecordingWriter(out)
             session.writer = writer
-            recovered = _recover_journal(writer, session.calib)
+            recovered = _recover_journal(writer, session.calib, done_indices)
             if recovered is not None:
                 writer.add_cycle(recovered, run_events=[{"kind": "journal_recovered", "time": now_iso(),
                                                          "plan_index": recovered.plan_index}])
@@ -147,7 +158,8 @@ def run_campaign(
         raise
     finally:
         session.close()
-    return RunResult(out, ended, cycles, session.link.stats.snapshot())
+    truth = getattr(session.backend.sim, "truth", None)
+    return RunResult(out, ended, cycles, session.link.stats.snapshot(), truth)
 
 
 def remaining(out: str | Path) -> int:

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import serial
 
 from jamrig import __version__
 from jamrig.backends import Backend, open_backend
@@ -18,6 +19,7 @@ from jamrig.campaign.control import RunControl
 from jamrig.campaign.plan import PlannedCycle, plan_to_json
 from jamrig.device import Device, DeviceInfo
 from jamrig.link import Link, LinkError
+from jamrig.link.faults import FaultSpec, FaultyPort
 from jamrig.protocol import messages as m
 from jamrig.recording import CycleData, RecordingWriter, RunMeta
 
@@ -81,11 +83,15 @@ class Session:
     ...     print(cycle.peak_force_n)
     """
 
-    def __init__(self, backend: Backend, campaign: Campaign, control: RunControl | None = None) -> None:
+    def __init__(self, backend: Backend, campaign: Campaign, control: RunControl | None = None,
+                 link_faults: FaultSpec | None = None) -> None:
         self.backend = backend
         self.campaign = campaign
         self.control = control or RunControl()
-        self.link = Link(backend.url, baudrate=backend.baudrate)
+        port: Any = backend.url
+        if link_faults is not None:
+            port = FaultyPort(serial.serial_for_url(backend.url, baudrate=backend.baudrate, timeout=0.02), link_faults)
+        self.link = Link(port, baudrate=backend.baudrate)
         self.device = Device(self.link)
         self.info: DeviceInfo | None = None
         self.config: m.DeviceConfig | None = None
@@ -97,7 +103,7 @@ class Session:
     @classmethod
     def connect(cls, backend: str = "sim", campaign: Campaign | str | Path | None = None, *, port: str | None = None,
                 baudrate: int = 115200, effects: Any = None, seed: int = 0, realtime: bool = False,
-                control: RunControl | None = None) -> Session:
+                control: RunControl | None = None, link_faults: FaultSpec | None = None) -> Session:
         """Opens a backend, does the handshake and pushes the campaign's configuration."""
         if campaign is None:
             campaign = parse_campaign(DEFAULT_CAMPAIGN)
@@ -108,7 +114,7 @@ class Session:
         be = open_backend(backend, campaign, port=port, baudrate=baudrate, effects=effects, seed=seed,
                           realtime=realtime)
         try:
-            s = cls(be, campaign, control)
+            s = cls(be, campaign, control, link_faults)
         except Exception:
             be.close()
             raise

@@ -91,6 +91,7 @@ class Link:
         self._next_sample: int | None = None
         self._next_event_seq: int | None = None
         self._dropped_base = 0
+        self.first_sample_counter: int | None = None
         self._closed = threading.Event()
         self._error: BaseException | None = None
         self._write_lock = threading.Lock()
@@ -143,6 +144,13 @@ class Link:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+    @property
+    def sample_span(self) -> int:
+        """Samples the device numbered since the first one this link saw (received + lost)."""
+        if self.first_sample_counter is None or self._next_sample is None:
+            return 0
+        return (self._next_sample - self.first_sample_counter) & 0xFFFFFFFF
 
     @property
     def alive(self) -> bool:
@@ -251,6 +259,7 @@ class Link:
                 self.stats.add(samples_lost=gap)
         else:
             self._dropped_base = msg.dropped_total  # drops before this link connected
+            self.first_sample_counter = msg.first_counter
         self._next_sample = (msg.first_counter + n) & 0xFFFFFFFF
         dropped = msg.dropped_total - self._dropped_base - self.stats.device_dropped
         self.stats.add(samples=n, device_dropped=max(0, dropped))
