@@ -33,6 +33,7 @@ size_t encode_frame(uint8_t msg_id, uint8_t seq, const uint8_t* payload, size_t 
 template <class M>
 size_t encode_message(const M& msg, uint8_t seq, uint8_t* wire) {
   uint8_t payload[kMaxPayload];
+  payload[0] = 0;  // empty messages write nothing; keeps -Werror=maybe-uninitialized (gcc 12 -O2) quiet
   size_t n = pack_payload(msg, payload);
   return encode_frame(M::kId, seq, payload, n, wire);
 }
