@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
-import schema as sch  # noqa: E402
+import schema as sch
 
 ROOT = Path(__file__).resolve().parent.parent
 PY_OUT = ROOT / "host" / "jamrig" / "protocol" / "messages.py"
@@ -113,7 +113,8 @@ def py_units(fields: list[sch.Field]) -> str:
 
 def gen_python(s: sch.Schema) -> str:
     frame, wire = max_wire(s)
-    o: list[str] = [f'"""{BANNER}', "", "Message dataclasses, enums and constants of the jamrig wire protocol.", '"""', ""]
+    o: list[str] = [f'"""{BANNER}', "", "Message dataclasses, enums and constants of the jamrig wire protocol."]
+    o += ['"""', ""]
     o += ["from __future__ import annotations", "", "import struct", "from dataclasses import dataclass, field"]
     o += ["from enum import IntEnum, IntFlag", "from typing import ClassVar, Union", ""]
     o += [
@@ -206,11 +207,12 @@ def gen_python(s: sch.Schema) -> str:
             item = tail.array
             o += [
                 "        n = cls._S.size",
-                f"        rest = len(p) - n",
+                "        rest = len(p) - n",
                 f"        if rest < 0 or rest % {item}.SIZE or rest // {item}.SIZE > cls.MAX_ITEMS:",
                 "            raise LengthError(len(p))",
                 "        v = cls._S.unpack_from(p)",
-                f"        items = tuple({item}.unpack_from(p, n + i * {item}.SIZE) for i in range(rest // {item}.SIZE))",
+                f"        items = tuple({item}.unpack_from(p, n + i * {item}.SIZE)"
+                f" for i in range(rest // {item}.SIZE))",
                 f"        return cls({build}, {tail.name}=items)",
             ]
         else:
@@ -357,9 +359,10 @@ def gen_cpp(s: sch.Schema) -> str:
                 if f.max < hi:
                     conds.append(f"int64_t(v.{f.name}) <= {f.max}LL")
             conds = conds or ["true"]
-            o += [f"// True when every field is within the schema's limits.", f"inline bool in_range(const {st.name}& v) {{"]
+            o += ["// True when every field is within the schema's limits."]
+            o += [f"inline bool in_range(const {st.name}& v) {{"]
             o += ["  return " + " &&\n         ".join(conds) + ";", "}", ""]
-        o += [f"template <class F>", f"void for_each_field(const {st.name}& v, const char* prefix, F& f) {{"]
+        o += ["template <class F>", f"void for_each_field(const {st.name}& v, const char* prefix, F& f) {{"]
         for fl in st.fields:
             o += [f'  f(prefix, "{fl.name}", int64_t(v.{fl.name}));']
         o += ["}", ""]
@@ -373,7 +376,7 @@ def gen_cpp(s: sch.Schema) -> str:
         o += cpp_struct_members(s, m.fields)
         o += ["};", ""]
         unused = "" if m.fields else "  (void)v; (void)p;\n"
-        o += [f"// Writes the payload to p (at least kMaxPayload bytes); returns its length."]
+        o += ["// Writes the payload to p (at least kMaxPayload bytes); returns its length."]
         o += [f"inline size_t pack_payload(const {cls}& v, uint8_t* p) {{"]
         if unused:
             o += [unused.rstrip("\n")]
@@ -404,7 +407,8 @@ def gen_cpp(s: sch.Schema) -> str:
             o += [
                 f"  if (n < {fsize} || (n - {fsize}) % {isz} != 0 || (n - {fsize}) / {isz} > {tail.max}) return false;",
                 f"  v.{tail.name}_count = uint8_t((n - {fsize}) / {isz});",
-                f"  for (uint8_t i = 0; i < v.{tail.name}_count; ++i) unpack(p + {fsize} + size_t(i) * {isz}, v.{tail.name}[i]);",
+                f"  for (uint8_t i = 0; i < v.{tail.name}_count; ++i)"
+                f" unpack(p + {fsize} + size_t(i) * {isz}, v.{tail.name}[i]);",
             ]
         else:
             o += [
@@ -415,7 +419,7 @@ def gen_cpp(s: sch.Schema) -> str:
         o += cpp_unpack_lines(s, fixed, "v")
         o += ["  return true;", "}", ""]
         o += ["// Calls f(prefix, name, value) for every field (f(name, text, len) for text; arrays by item)."]
-        o += [f"template <class F>", f"void for_each_field(const {cls}& v, F& f) {{"]
+        o += ["template <class F>", f"void for_each_field(const {cls}& v, F& f) {{"]
         if not m.fields:
             o += ["  (void)v; (void)f;"]
         for fl in m.fields:
@@ -440,7 +444,7 @@ def gen_cpp(s: sch.Schema) -> str:
         o += [
             f"    case {cls}::kId: {{",
             f"      {cls} m;",
-            f"      if (!unpack_payload(p, n, m)) return DecodeError::bad_length;",
+            "      if (!unpack_payload(p, n, m)) return DecodeError::bad_length;",
             "      visitor(m);",
             "      return DecodeError::ok;",
             "    }",

@@ -18,6 +18,7 @@ from collections import Counter
 from pathlib import Path
 
 from cobs import cobs
+
 from jamrig.protocol import FrameError, FrameReassembler, decode_frame, encode_frame
 from jamrig.protocol import messages as m
 from jamrig.protocol.frame import crc16

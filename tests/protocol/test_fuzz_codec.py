@@ -9,6 +9,7 @@ from cobs import cobs
 from conftest import load
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
 from jamrig.protocol import Frame, FrameError, FrameReassembler, decode_frame, encode_frame
 from jamrig.protocol import messages as m
 from jamrig.protocol.frame import crc16

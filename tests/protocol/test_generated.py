@@ -8,6 +8,7 @@ import subprocess
 import sys
 
 from conftest import ROOT
+
 from jamrig.protocol import messages as m
 
 SCHEMA_TOML = ROOT / "protocol" / "messages.toml"

@@ -7,6 +7,7 @@ import json
 
 import pytest
 from conftest import load
+
 from jamrig.protocol import FrameError, FrameReassembler, decode_frame, encode_frame
 from jamrig.protocol import messages as m
 from jamrig.protocol.frame import crc16
