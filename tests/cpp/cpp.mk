@@ -40,4 +40,4 @@ fuzz-cpp: cpp-build
 	@$(CPP_BUILD)/corrupt_check $(VECTORS) 50000000
 
 fuzz-python: setup
-	@$(PY) tests/protocol/fuzz_python.py --frames 1000000
+	@$(PY) tests/protocol/fuzz_python.py --frames 1200000
