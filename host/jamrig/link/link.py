@@ -38,9 +38,9 @@ class Received:
 
 
 class RetransmitTimer:
-    """Adaptive retransmission timeout (RFC 6298: smoothed RTT + 4 x variance, Karn's rule)."""
+    """Adaptive retransmission timeout (SPEC.md §8, after RFC 6298; Karn's rule)."""
 
-    def __init__(self, initial_s: float = 0.2, min_s: float = 0.03, max_s: float = 2.0) -> None:
+    def __init__(self, initial_s: float = 0.25, min_s: float = 0.03, max_s: float = 2.0) -> None:
         self.min_s, self.max_s = min_s, max_s
         self.rto_s = initial_s
         self.srtt_s: float | None = None
@@ -52,7 +52,7 @@ class RetransmitTimer:
         else:
             self.rttvar_s = 0.75 * self.rttvar_s + 0.25 * abs(self.srtt_s - rtt_s)
             self.srtt_s = 0.875 * self.srtt_s + 0.125 * rtt_s
-        self.rto_s = min(self.max_s, max(self.min_s, self.srtt_s + 4 * self.rttvar_s))
+        self.rto_s = min(self.max_s, max(self.min_s, self.srtt_s + max(0.01, 4 * self.rttvar_s)))
 
     def backoff(self) -> None:
         self.rto_s = min(self.max_s, self.rto_s * 2)
