@@ -43,9 +43,7 @@ def holding_force_figure(
     )
     rng = np.random.default_rng(0)
     jitter = rng.uniform(-0.15, 0.15, len(cycles)) * width
-    ax.scatter(
-        cycles["setpoint_kpa"] + jitter, cycles["peak_force_n"], s=12, color="0.35", zorder=3, label="repeats"
-    )
+    ax.scatter(cycles["setpoint_kpa"] + jitter, cycles["peak_force_n"], s=12, color="0.35", zorder=3, label="repeats")
     if fit is not None:
         xs = np.linspace(float(sp.min()), float(sp.max()), 100)
         ax.plot(xs, fit.predict_n(xs), color="#c44e52", lw=2, label=fit.equation())

@@ -89,9 +89,7 @@ def _check_numeric(path: Path, df: pd.DataFrame, columns: tuple[str, ...]) -> pd
             kind = (
                 "missing/NaN"
                 if pd.isna(value) or str(value).strip().lower() in ("", "nan")
-                else (
-                    "non-finite" if str(value).strip().lower() in ("inf", "-inf", "+inf") else "non-numeric"
-                )
+                else ("non-finite" if str(value).strip().lower() in ("inf", "-inf", "+inf") else "non-numeric")
             )
             raise _fail(
                 path,
@@ -129,9 +127,7 @@ def _run_order(num: pd.DataFrame) -> dict[tuple[float, int], int]:
     return {(float(s), int(r)): i + 1 for i, (s, r) in enumerate(keys)}
 
 
-def cycles_from_traces(
-    traces: pd.DataFrame, run_index: dict[tuple[float, int], int] | None = None
-) -> pd.DataFrame:
+def cycles_from_traces(traces: pd.DataFrame, run_index: dict[tuple[float, int], int] | None = None) -> pd.DataFrame:
     """Per-cycle peak table from long traces (one extract_peak per cycle)."""
     rows: list[dict[str, float]] = []
     for (sp, rep), g in traces.groupby(["setpoint_kpa", "repeat"], sort=True):
@@ -199,9 +195,7 @@ def load_csv(path: str | Path) -> CampaignData:
         _check_integer_range(p, num["phase"], "phase", 1, 6, "is outside the phases 1-6")
         num["phase"] = num["phase"].astype(np.uint8)
         traces = num[list(TRACE_COLUMNS)].reset_index(drop=True)
-        no_lift = [
-            k for k, g in traces.groupby(["setpoint_kpa", "repeat"])["phase"] if not (g.to_numpy() == 6).any()
-        ]
+        no_lift = [k for k, g in traces.groupby(["setpoint_kpa", "repeat"])["phase"] if not (g.to_numpy() == 6).any()]
         if no_lift:
             sp, rep = no_lift[0]
             raise _fail(p, f"cycle setpoint_kpa={sp}, repeat={rep} has no phase-6 (lift) samples")
@@ -220,8 +214,7 @@ def load_csv(path: str | Path) -> CampaignData:
     cycles["repeat"] = num["repeat"].to_numpy().astype(int)
     cycles["peak_force_n"] = num["peak_force_n"].to_numpy()
     cycles["run_index"] = [
-        float(order_map[(float(s), int(r))])
-        for s, r in zip(cycles["setpoint_kpa"], cycles["repeat"], strict=True)
+        float(order_map[(float(s), int(r))]) for s, r in zip(cycles["setpoint_kpa"], cycles["repeat"], strict=True)
     ]
     cycles = cycles.sort_values(["setpoint_kpa", "repeat"]).reset_index(drop=True)
     return CampaignData(source=str(p), kind="summary", cycles=cycles, traces=None)
@@ -246,11 +239,7 @@ def load_hdf5(path: str | Path) -> CampaignData:
         schema = _attr_str(h5.attrs.get("schema", ""))
         if schema != SCHEMA:
             raise _fail(p, f"root attribute 'schema' is {schema!r}, expected {SCHEMA!r}")
-        meta = {
-            k: _attr_str(v)
-            for k, v in h5.attrs.items()
-            if k in ("ended", "backend", "campaign_name", "created")
-        }
+        meta = {k: _attr_str(v) for k, v in h5.attrs.items() if k in ("ended", "backend", "campaign_name", "created")}
         if "cycles" not in h5:
             raise _fail(p, "no '/cycles' group (no cycles recorded)")
         parts: list[pd.DataFrame] = []
@@ -278,9 +267,7 @@ def load_hdf5(path: str | Path) -> CampaignData:
             ph = phase[keep]
             if np.any((ph < 1) | (ph > 6)):
                 row = int(np.flatnonzero((ph < 1) | (ph > 6))[0])
-                raise _fail(
-                    p, f"/cycles/{name}/phase: sample {row}: value {ph[row]} is outside the phases 1-6"
-                )
+                raise _fail(p, f"/cycles/{name}/phase: sample {row}: value {ph[row]} is outside the phases 1-6")
             if not (ph == 6).any():
                 raise _fail(p, f"/cycles/{name}: complete cycle without phase-6 (lift) samples")
             df = pd.DataFrame({d: cols[d] for d in ("t_s", "position_mm", "pressure_kpa", "force_n")})
@@ -289,9 +276,7 @@ def load_hdf5(path: str | Path) -> CampaignData:
             df["phase"] = ph.astype(np.uint8)
             key = (sp, rep)
             if key in order_map:
-                parts = [
-                    x for x in parts if not (x["setpoint_kpa"].iloc[0] == sp and x["repeat"].iloc[0] == rep)
-                ]
+                parts = [x for x in parts if not (x["setpoint_kpa"].iloc[0] == sp and x["repeat"].iloc[0] == rep)]
             order_map[key] = int(g.attrs.get("index", len(order_map) + 1))
             parts.append(df)
     if not parts:
@@ -313,3 +298,35 @@ def load(path: str | Path) -> CampaignData:
     if h5py.is_hdf5(p):
         return load_hdf5(p)
     return load_csv(p)
+
+
+def from_frames(source: str, traces: pd.DataFrame | None = None, summary: pd.DataFrame | None = None) -> CampaignData:
+    """In-memory campaign from a long trace frame (preferred) or a summary frame, validated like a CSV."""
+    p = Path(source)
+    if traces is not None:
+        df, cols, kind = traces, TRACE_COLUMNS, "traces"
+    elif summary is not None:
+        df, cols, kind = summary, SUMMARY_COLUMNS, "summary"
+    else:
+        raise _fail(p, "neither traces nor summary given")
+    missing = [c for c in cols if c not in df.columns]
+    if missing:
+        raise _fail(p, f"missing columns {missing}")
+    if len(df) == 0:
+        raise _fail(p, "empty (no rows)")
+    num = _check_numeric(p, df.reset_index(drop=True), cols)
+    _validate_common(p, num)
+    num["repeat"] = num["repeat"].astype(int)
+    order_map = _run_order(num)
+    if kind == "traces":
+        _check_integer_range(p, num["phase"], "phase", 1, 6, "is outside the phases 1-6")
+        num["phase"] = num["phase"].astype(np.uint8)
+        return CampaignData(source=source, kind="traces", cycles=cycles_from_traces(num, order_map), traces=num)
+    cycles = pd.DataFrame({c: np.full(len(num), np.nan) for c in CYCLE_COLUMNS})
+    cycles["setpoint_kpa"] = num["setpoint_kpa"].to_numpy()
+    cycles["repeat"] = num["repeat"].to_numpy().astype(int)
+    cycles["peak_force_n"] = num["peak_force_n"].to_numpy()
+    cycles["run_index"] = np.arange(1, len(num) + 1, dtype=np.float64)
+    return CampaignData(
+        source=source, kind="summary", cycles=cycles.sort_values(["setpoint_kpa", "repeat"]).reset_index(drop=True)
+    )

@@ -1,0 +1,46 @@
+"""Reconcile a simulation with a recording: align, locate, diagnose, report (`reconcile`, `verdict_lines`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from jamrig_analysis.io import CampaignData, load
+from jamrig_analysis.reconcile.align import align
+from jamrig_analysis.reconcile.diagnose import diagnose
+from jamrig_analysis.reconcile.locate import locate
+from jamrig_analysis.reconcile.report import Report, write_report
+
+__all__ = ["Report", "reconcile", "reconcile_data", "verdict_lines"]
+
+
+def reconcile_data(sim: CampaignData, real: CampaignData, out_dir: str | Path) -> Report:
+    """Reconcile already-loaded campaigns and write the report files."""
+    al = align(sim, real)
+    signals = locate(al)
+    dg = diagnose(al, signals)
+    return write_report(al, signals, dg, Path(out_dir))
+
+
+def reconcile(sim_path: str | Path, real_path: str | Path, out_dir: str | Path) -> Report:
+    """Load SIM and REAL (HDF5, trace CSV or summary CSV), reconcile them and write DIR/report.*."""
+    return reconcile_data(load(sim_path), load(real_path), out_dir)
+
+
+def verdict_lines(report: Report) -> list[str]:
+    """Three-line terminal verdict."""
+    m, e, f = report.doc["mismatch"], report.doc["effect"], report.doc["fit"]
+    if m["detected"]:
+        rng = f"{m['pressure_kpa'][0]:g}-{m['pressure_kpa'][1]:g} kPa" if m["pressure_kpa"] else "all setpoints"
+        first = f"mismatch: {m['signal']} ({m['feature']}) phase {m['phase']}, {rng}, {m['significance']:.1f} sigma"
+    else:
+        first = f"mismatch: none significant (largest {m['significance']:.1f} sigma vs repeat scatter)"
+    par = ", ".join(f"{k}={v['value']:.3g}±{v['stderr']:.2g} {v['unit']}" for k, v in e["parameters"].items())
+    onset = f", onset {e['onset_kpa']:.1f} kPa" if e.get("onset_kpa") is not None else ""
+    second = f"effect: {e['name']}{onset}" + (f" ({par})" if par else "")
+    if e["name"] == "unexplained" and e["alternatives"]:
+        second += " - closest: " + ", ".join(a["name"] for a in e["alternatives"][:3])
+    third = (
+        f"fit: RMSE {f['before']['rmse_n']:.3g} N -> {f['after']['rmse_n']:.3g} N, "
+        f"BIC {f['before']['bic']:.1f} -> {f['after']['bic']:.1f}; report {report.paths['md']}"
+    )
+    return [first, second, third]

@@ -1,0 +1,332 @@
+"""Diagnose: fit every candidate with bounded least squares, compare by BIC, CV and trace signatures, choose."""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.stats import spearmanr
+
+from jamrig_analysis.reconcile.align import Aligned
+from jamrig_analysis.reconcile.candidates import CANDIDATES, Candidate, ModelContext
+from jamrig_analysis.reconcile.locate import Signal, p_to_z, summary_signal
+
+BIC_MIN_GAIN = 10.0
+BIC_AMBIGUOUS = 2.0
+STRUCTURE_Z = 3.5
+TREND_Z = 3.5
+CV_TOP = 3
+
+
+@dataclass
+class CandidateFit:
+    """One candidate fitted to the recording."""
+
+    name: str
+    values: np.ndarray
+    stderr: np.ndarray
+    rss: float
+    chi2: float
+    bic: float
+    rmse_n: float
+    observable: str
+    prediction: np.ndarray
+    cv_rmse: float = float("nan")
+    structure_z: float = float("nan")
+    trend_z: float = float("nan")
+    signature_ok: bool = True
+    extra_bic_gain: float = 0.0
+
+
+@dataclass
+class Diagnosis:
+    """The honest choice and everything it was based on."""
+
+    name: str
+    chosen: CandidateFit | None
+    fits: dict[str, CandidateFit]
+    none_fit: CandidateFit
+    reasons: list[str] = field(default_factory=list)
+    alternatives: list[tuple[str, float]] = field(default_factory=list)
+
+
+def build_context(al: Aligned) -> ModelContext:
+    """Per-cycle inputs of the candidate models."""
+    c = al.cycles
+    n = len(c)
+    order = np.argsort(c["run_index"].to_numpy(), kind="stable")
+    sp = c["setpoint_kpa"].to_numpy(dtype=np.float64)
+    prev = sp.copy()
+    prev[order[1:]] = sp[order[:-1]]
+    sf = al.sim_features
+    sim_speed = float(np.nanmedian(sf["lift_speed_mm_s"])) if al.sim_has_traces else np.nan
+    real_speed = c["lift_speed_mm_s"].to_numpy(dtype=np.float64) if al.real_has_traces else np.full(n, np.nan)
+    ratio = real_speed / sim_speed if np.isfinite(sim_speed) and sim_speed > 0 else np.ones(n)
+    ratio = np.where(np.isfinite(ratio), ratio, 1.0)
+    comp, icpt = 0.0, 0.0
+    if al.sim_has_traces and sf["grip_stiffness_n_per_mm"].notna().any():
+        comp = 1.0 / float(np.nanmedian(sf["grip_stiffness_n_per_mm"]))
+    extra: dict[str, np.ndarray] = {}
+    if al.real_has_traces:
+        extra["pressure_drop_kpa"] = c["pressure_drop_kpa"].to_numpy(dtype=np.float64)
+    t_pk = c["t_lift_peak_s"].to_numpy(dtype=np.float64) if al.real_has_traces else np.zeros(n)
+    t_tare = c["t_since_tare_s"].to_numpy(dtype=np.float64) if al.real_has_traces else np.zeros(n)
+    return ModelContext(
+        curve=al.curve,
+        pressure_kpa=sp,
+        repeat=c["repeat"].to_numpy(dtype=np.float64),
+        run_index=c["run_index"].to_numpy(dtype=np.float64),
+        t_lift_peak_s=np.nan_to_num(t_pk),
+        t_since_tare_s=np.nan_to_num(t_tare),
+        lift_speed_ratio=ratio,
+        real_force_n=c["peak_force_n"].to_numpy(dtype=np.float64),
+        prev_pressure_kpa=prev,
+        sim_compliance_mm_per_n=float(comp),
+        sim_release_intercept_mm=float(icpt),
+        has_real_traces=al.real_has_traces,
+        has_sim_traces=al.sim_has_traces,
+        extra=extra,
+    )
+
+
+def cycle_sigma(al: Aligned, observable: str) -> np.ndarray:
+    """Per-cycle standard deviation of the observable: the recording's per-setpoint repeat scatter."""
+    c = al.cycles
+    g = c.groupby("setpoint_kpa")[observable]
+    s = g.transform(lambda v: v.std(ddof=1) if v.count() > 1 else np.nan).to_numpy(dtype=np.float64)
+    pooled = float(np.nanmedian(s)) if np.isfinite(s).any() else 1.0
+    floor = max(0.05 * pooled, 1e-6)
+    if observable == "peak_force_n" and c["noise_n"].notna().any():
+        floor = max(floor, float(np.nanmedian(c["noise_n"])))
+    s = np.where(np.isfinite(s), s, pooled)
+    sem = al.cycles["sim_sem_n"].to_numpy() if observable == "peak_force_n" else 0.0
+    return np.sqrt(np.maximum(s, floor) ** 2 + sem**2)
+
+
+def _fit_one(
+    cand: Candidate, ctx: ModelContext, y: np.ndarray, sigma: np.ndarray, starts: list[np.ndarray] | None = None
+) -> tuple[np.ndarray, np.ndarray, float]:
+    lo, hi = cand.bounds
+    if starts is None:
+        starts = [
+            np.clip(np.array(s, dtype=np.float64), lo, hi) for s in itertools.product(*[p.starts for p in cand.params])
+        ]
+    best = None
+    for x0 in starts:
+        try:
+            r = least_squares(lambda th: (cand.predict(th, ctx) - y) / sigma, x0, bounds=(lo, hi), method="trf")
+        except ValueError:
+            continue
+        if best is None or r.cost < best.cost:
+            best = r
+    if best is None:
+        raise RuntimeError(f"candidate {cand.name}: no start converged")
+    dof = max(y.size - len(cand.params), 1)
+    s2 = max(2.0 * best.cost / dof, 1.0)
+    jac = best.jac
+    cov = np.linalg.pinv(jac.T @ jac) * s2
+    return best.x, np.sqrt(np.clip(np.diag(cov), 0.0, None)), float(2.0 * best.cost)
+
+
+def _bic(chi2: float, k: int, n: int) -> float:
+    return chi2 + k * np.log(n)
+
+
+def _trend_z(al: Aligned, resid: np.ndarray, sigma: np.ndarray) -> float:
+    """Significance of a monotonic trend of the normalised residuals with run order (e.g. wear)."""
+    run = al.cycles["run_index"].to_numpy()
+    rho, p = spearmanr(run, resid / sigma)
+    return 0.0 if not np.isfinite(p) else p_to_z(float(p) / 2.0) * (1.0 if np.isfinite(rho) else 0.0)
+
+
+def _structure_z(al: Aligned, pred: np.ndarray) -> float:
+    """Summary-level mismatch left after the correction, in sigma (same test as locate)."""
+    c = al.cycles.copy()
+    c["residual_n"] = c["peak_force_n"] - pred
+    sub = Aligned(
+        sim=al.sim,
+        real=al.real,
+        curve=al.curve,
+        cycles=c,
+        sim_features=al.sim_features,
+        excluded_setpoints_kpa=al.excluded_setpoints_kpa,
+        repeat_std_n=al.repeat_std_n,
+    )
+    return summary_signal(sub).significance
+
+
+def _cv_rmse(
+    cand: Candidate, ctx: ModelContext, y: np.ndarray, sigma: np.ndarray, x0: np.ndarray, groups: np.ndarray
+) -> float:
+    """Leave-one-group-out prediction RMSE (groups: setpoints, then repeats)."""
+    err = np.empty_like(y)
+    for gval in np.unique(groups):
+        test = groups == gval
+        train = ~test
+        if train.sum() <= len(cand.params) or cand.fitted_from_traces:
+            th = x0
+        else:
+            th, _, _ = _fit_one(cand, ctx.subset(train), y[train], sigma[train], starts=[x0])
+        err[test] = cand.predict(th, ctx.subset(test)) - y[test]
+    return float(np.sqrt(np.mean(err**2)))
+
+
+def _leak_rate_from_traces(al: Aligned) -> tuple[float, float]:
+    """Relative vacuum loss rate during the lift from the pressure traces, with its standard error."""
+    c = al.cycles
+    ok = (c["pressure_lift_start_kpa"] > 1.0) & (c["t_lift_peak_s"] > 0) & (c["pressure_at_peak_kpa"] > 0)
+    if ok.sum() < 3:
+        return float("nan"), float("nan")
+    rate = np.log(c.loc[ok, "pressure_lift_start_kpa"] / c.loc[ok, "pressure_at_peak_kpa"]) / c.loc[ok, "t_lift_peak_s"]
+    r = rate.to_numpy()
+    return float(np.median(r)), float(1.2533 * np.std(r, ddof=1) / np.sqrt(r.size))
+
+
+def fit_candidates(al: Aligned, signals: list[Signal]) -> tuple[CandidateFit, dict[str, CandidateFit]]:
+    """Fit 'none' and every usable candidate; returns (none_fit, fits by name)."""
+    ctx = build_context(al)
+    detected = {s.feature for s in signals if s.detected}
+    y = al.cycles["peak_force_n"].to_numpy(dtype=np.float64)
+    sig_f = cycle_sigma(al, "peak_force_n")
+    n = y.size
+    base = al.cycles["sim_force_n"].to_numpy(dtype=np.float64)
+    chi0 = float(np.sum(((base - y) / sig_f) ** 2))
+    none_fit = CandidateFit(
+        "none",
+        np.array([]),
+        np.array([]),
+        float(np.sum((base - y) ** 2)),
+        chi0,
+        _bic(chi0, 0, n),
+        float(np.sqrt(np.mean((base - y) ** 2))),
+        "peak_force_n",
+        base,
+    )
+    none_fit.cv_rmse = none_fit.rmse_n
+    none_fit.trend_z = _trend_z(al, y - base, sig_f)
+    none_fit.structure_z = signals[0].significance
+    fits: dict[str, CandidateFit] = {}
+    for cand in CANDIDATES:
+        if not cand.usable(ctx):
+            continue
+        if cand.observable != "peak_force_n":
+            if cand.observable not in detected:
+                continue
+            okm = np.isfinite(al.cycles[cand.observable].to_numpy(dtype=np.float64))
+            yo = al.cycles[cand.observable].to_numpy(dtype=np.float64)[okm]
+            so = cycle_sigma(al, cand.observable)[okm]
+            sub = ctx.subset(okm)
+            x, se, chi = _fit_one(cand, sub, yo, so)
+            pred_o = cand.predict(x, sub)
+            rss_o = float(np.sum((pred_o - yo) ** 2))
+            chi_none = float(np.sum(((cand.predict(np.array([cand.params[0].hi]), sub) - yo) / so) ** 2))
+            f = CandidateFit(cand.name, x, se, rss_o, chi, _bic(chi, len(x), n), none_fit.rmse_n, cand.observable, base)
+            f.cv_rmse = float(np.sqrt(rss_o / n))
+            f.structure_z = none_fit.structure_z
+            f.trend_z = none_fit.trend_z
+            f.signature_ok = True
+            f.extra_bic_gain = _bic(chi_none, 0, n) - f.bic
+            fits[cand.name] = f
+            continue
+        if cand.fitted_from_traces:
+            rate, rate_se = _leak_rate_from_traces(al)
+            x, se = np.array([rate]), np.array([rate_se])
+            pred = cand.predict(x, ctx)
+            chi = float(np.sum(((pred - y) / sig_f) ** 2))
+        else:
+            x, se, chi = _fit_one(cand, ctx, y, sig_f)
+            pred = cand.predict(x, ctx)
+        resid = y - pred
+        f = CandidateFit(
+            cand.name,
+            x,
+            se,
+            float(np.sum(resid**2)),
+            chi,
+            _bic(chi, len(x), n),
+            float(np.sqrt(np.mean(resid**2))),
+            "peak_force_n",
+            pred,
+        )
+        f.signature_ok = all(s in detected for s in cand.trace_signals if s != "lift_speed_mm_s") or not (
+            al.real_has_traces
+        )
+        fits[cand.name] = f
+    ranked = sorted(
+        (f for f in fits.values() if f.observable == "peak_force_n" and f.signature_ok), key=lambda f: f.bic
+    )
+    sp_groups = al.cycles["setpoint_kpa"].to_numpy()
+    rep_groups = al.cycles["repeat"].to_numpy() % 3
+    for f in ranked[:CV_TOP]:
+        cand = next(c for c in CANDIDATES if c.name == f.name)
+        f.cv_rmse = 0.5 * (
+            _cv_rmse(cand, ctx, y, sig_f, f.values, sp_groups) + _cv_rmse(cand, ctx, y, sig_f, f.values, rep_groups)
+        )
+        f.structure_z = _structure_z(al, f.prediction)
+        f.trend_z = _trend_z(al, y - f.prediction, sig_f)
+    return none_fit, fits
+
+
+def diagnose(al: Aligned, signals: list[Signal]) -> Diagnosis:
+    """Choose none / one candidate / unexplained from the fits, the signatures and out-of-sample checks."""
+    none_fit, fits = fit_candidates(al, signals)
+    summary = signals[0]
+    detected = [s for s in signals if s.detected]
+    reasons: list[str] = []
+    alts = sorted(
+        ((f.name, f.bic - none_fit.bic) for f in fits.values() if f.observable == "peak_force_n"), key=lambda t: t[1]
+    )
+    if not detected:
+        reasons.append(
+            f"no signal exceeds its threshold (peak force {summary.significance:.1f} sigma against the "
+            "recording's repeat scatter; trace features within scatter)"
+        )
+        return Diagnosis("none", None, fits, none_fit, reasons, alts[:3])
+    trace_only = [f for f in fits.values() if f.observable != "peak_force_n"]
+    if trace_only and not summary.detected:
+        best = max(trace_only, key=lambda f: f.extra_bic_gain)
+        reasons.append(f"trace-level signal {best.observable} explained by {best.name}")
+        return Diagnosis(best.name, best, fits, none_fit, reasons, alts[:3])
+    eligible = sorted(
+        (f for f in fits.values() if f.observable == "peak_force_n" and f.signature_ok), key=lambda f: f.bic
+    )
+    trace_backed = [
+        f
+        for f in eligible
+        if next(c for c in CANDIDATES if c.name == f.name).trace_signals and f.name != "rate_dependence"
+    ]
+    if trace_backed:
+        eligible = trace_backed + [f for f in eligible if f not in trace_backed]
+    if not eligible:
+        reasons.append("no candidate is consistent with the trace-level signatures")
+        return Diagnosis("unexplained", None, fits, none_fit, reasons, alts[:3])
+    best = eligible[0]
+    gain = none_fit.bic - best.bic
+    ok = True
+    if gain < BIC_MIN_GAIN:
+        ok = False
+        reasons.append(f"best candidate {best.name} improves BIC by only {gain:.1f} (< {BIC_MIN_GAIN:g})")
+    if np.isfinite(best.cv_rmse) and best.cv_rmse >= none_fit.cv_rmse:
+        ok = False
+        reasons.append(f"{best.name} does not predict held-out setpoints/repeats better than the simulation")
+    if np.isfinite(best.structure_z) and best.structure_z >= STRUCTURE_Z:
+        ok = False
+        reasons.append(f"{best.name} leaves structured residuals ({best.structure_z:.1f} sigma)")
+    if np.isfinite(best.trend_z) and abs(best.trend_z) >= TREND_Z:
+        ok = False
+        reasons.append(f"residuals after {best.name} trend with run order ({best.trend_z:.1f} sigma): wear/drift")
+    if ok and best not in trace_backed and len(eligible) > 1:
+        second = eligible[1]
+        if second.bic - best.bic < BIC_AMBIGUOUS:
+            ok = False
+            reasons.append(f"data cannot tell {best.name} from {second.name} (delta BIC {second.bic - best.bic:.1f})")
+    alternatives = [(f.name, f.bic - best.bic) for f in eligible[1:4]]
+    if ok:
+        reasons.append(
+            f"{best.name} improves BIC by {gain:.1f}, CV RMSE {best.cv_rmse:.3g} N vs {none_fit.cv_rmse:.3g} N, "
+            f"no residual structure ({best.structure_z:.1f} sigma)"
+        )
+        return Diagnosis(best.name, best, fits, none_fit, reasons, alternatives)
+    return Diagnosis("unexplained", best, fits, none_fit, reasons, [(best.name, 0.0), *alternatives])
