@@ -138,7 +138,7 @@ def gen_python(s: sch.Schema) -> str:
     o += [""]
     for st in s.structs.values():
         code = py_struct_code(s, st.fields)
-        o += ["", "@dataclass(frozen=True, slots=True)", f"class {st.name}:", f'    """{st.doc}"""', ""]
+        o += ["", "@dataclass(slots=True)", f"class {st.name}:", f'    """{st.doc}"""', ""]
         o += py_dataclass_fields(s, st.fields)
         o += [
             "",

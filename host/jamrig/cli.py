@@ -163,6 +163,13 @@ def _cmd_demo(a: argparse.Namespace) -> int:
     return demo(Path(a.out))
 
 
+def _cmd_bench(a: argparse.Namespace) -> int:
+    from jamrig.bench.run import run_all
+
+    figures = run_all(Path(a.out), a.only)
+    return 0 if figures else 1
+
+
 def _cmd_firmware(a: argparse.Namespace) -> int:
     from jamrig import firmware_flash
 
@@ -230,6 +237,11 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="smoke campaign on the simulated rig, analysed, with its report")
     d.add_argument("--out", default="build/demo")
     d.set_defaults(func=_cmd_demo)
+
+    b = sub.add_parser("bench", help="run the benchmarks into OUT/bench.json and OUT/bench.md")
+    b.add_argument("--out", default="build")
+    b.add_argument("--only", nargs="*", help="benchmark groups to run (default: all)")
+    b.set_defaults(func=_cmd_bench)
 
     fw = sub.add_parser("firmware", help="build or flash the Uno firmware")
     fw.add_argument("action", choices=["build", "flash"])

@@ -103,7 +103,7 @@ class Flag(IntFlag):
     TARED = 1 << 7
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class Sample:
     """one telemetry sample"""
 
@@ -131,7 +131,7 @@ class Sample:
         return [n for n, (lo, hi) in self.LIMITS.items() if not lo <= getattr(self, n) <= hi]
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class DeviceConfig:
     """device configuration (SET_CONFIG / CONFIG)"""
 
@@ -166,7 +166,7 @@ class DeviceConfig:
         return [n for n, (lo, hi) in self.LIMITS.items() if not lo <= getattr(self, n) <= hi]
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class CycleParams:
     """parameters of one six-phase cycle (RUN_CYCLE)"""
 
