@@ -80,7 +80,7 @@ def _check_numeric(path: Path, df: pd.DataFrame, columns: tuple[str, ...]) -> pd
     out = pd.DataFrame(index=df.index)
     for col in columns:
         raw = df[col]
-        num = pd.to_numeric(raw, errors="coerce") if raw.dtype == object else raw.astype(np.float64)
+        num = raw.astype(np.float64) if pd.api.types.is_numeric_dtype(raw) else pd.to_numeric(raw, errors="coerce")
         num = num.astype(np.float64)
         bad = ~np.isfinite(num.to_numpy())
         if bad.any():

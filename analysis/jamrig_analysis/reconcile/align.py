@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
+from scipy import stats as sps
 
 from jamrig_analysis.io import CampaignData
 from jamrig_analysis.stats import pooled_repeat_std_n
@@ -152,10 +153,22 @@ def sim_curve(sim: CampaignData) -> SimCurve:
     cnt = g.count()
     pooled = pooled_repeat_std_n(sim.cycles)
     std_eff = np.where(cnt.to_numpy() > 1, std.to_numpy(), pooled if np.isfinite(pooled) else 0.0)
+    sp = mean.index.to_numpy(dtype=np.float64)
+    m = mean.to_numpy(dtype=np.float64)
+    sem = std_eff / np.sqrt(cnt.to_numpy())
+    if sp.size >= 4 and np.all(sem > 0):
+        # a straight line is used when it describes the simulated means within their errors: less sim noise
+        coef, cov = np.polyfit(sp, m, 1, w=1.0 / sem, cov="unscaled")
+        line = np.polyval(coef, sp)
+        chi2 = float(np.sum(((m - line) / sem) ** 2))
+        if sps.chi2.sf(chi2, sp.size - 2) > 0.01:
+            design = np.vstack([sp, np.ones_like(sp)]).T
+            m = line
+            sem = np.sqrt(np.einsum("ij,jk,ik->i", design, cov, design))
     return SimCurve(
-        setpoints_kpa=mean.index.to_numpy(dtype=np.float64),
-        mean_n=mean.to_numpy(dtype=np.float64),
-        sem_n=std_eff / np.sqrt(cnt.to_numpy()),
+        setpoints_kpa=sp,
+        mean_n=m,
+        sem_n=sem,
         std_n=std_eff,
         count=cnt.to_numpy(),
     )
