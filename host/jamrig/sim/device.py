@@ -1,0 +1,168 @@
+"""SimDevice: the simulated firmware on a thread behind a real pty, on an accelerated or real-time virtual clock.
+
+Clocks: the control loop and the plant run on a virtual clock in 1 ms ticks. With realtime=False the
+virtual clock runs as fast as the CPU allows while a cycle, a move or a vacuum target is active
+(capped at max_speed_factor when given) and at idle_speed_factor x real time when the device is idle,
+so that an idle device does not burn a core. With realtime=True it follows the wall clock.
+The heartbeat watchdog always measures the host's silence on the wall clock, because the host lives
+there: a host that sends a HEARTBEAT every 0.5 s wall time stays connected however fast the device runs.
+Back-pressure: when the host does not read the pty, the virtual clock waits (bytes are never lost
+between the virtual UART and the pty); drops happen only where the virtual UART (baud/10 bytes per
+virtual second) cannot carry the telemetry, exactly as on the real link.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import select
+import threading
+import time
+import tty
+
+from jamrig.sim.effects import Effects
+from jamrig.sim.firmware import CycleTruth, SimFirmware
+from jamrig.sim.params import RigParams
+from jamrig.sim.plant import PlantFaults
+
+BATCH_TICKS = 5  # ticks between two polls of the pty
+WIRE_BACKLOG = 16384  # bytes waiting for the host before the virtual clock pauses
+WRITE_CHUNK = 2048  # bytes gathered before a write to the pty ...
+WRITE_LATENCY_S = 0.001  # ... or this long on the wall clock since the last write
+
+
+class SimDevice:
+    """A simulated rig that speaks the real protocol on a pty: `start()` returns the port path."""
+
+    def __init__(self, rig: RigParams, effects: Effects | None = None, seed: int = 0, realtime: bool = False,
+                 baud: int = 115200, *, max_speed_factor: float | None = None, idle_speed_factor: float = 50.0):
+        self.rig = rig
+        self.effects = effects if effects is not None else Effects()
+        self.seed = seed
+        self.realtime = realtime
+        self.baud = baud
+        self.max_speed_factor = max_speed_factor
+        self.idle_speed_factor = idle_speed_factor
+        self.firmware = SimFirmware(rig, self.effects, seed, baud)
+        self.lock = threading.Lock()
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._master = -1
+        self._slave = -1
+        self.port = ""
+        self.error: BaseException | None = None
+        self.wall_s = 0.0  # wall time the device thread has run
+        self.ticks = 0
+
+    # -------------------------------------------------------------------------------------------
+    def start(self) -> str:
+        """Open the pty pair, start the device thread, return the slave path for pyserial."""
+        if self._thread is not None:
+            return self.port
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)
+        os.set_blocking(self._master, False)
+        self.port = os.ttyname(self._slave)
+        self._thread = threading.Thread(target=self._run, name=f"SimDevice {self.port}", daemon=True)
+        self._thread.start()
+        return self.port
+
+    def stop(self) -> None:
+        """Stop the thread and close the pty."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+            self._thread = None
+        for fd in (self._master, self._slave):
+            if fd >= 0:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+        self._master = self._slave = -1
+
+    def __enter__(self) -> SimDevice:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # -------------------------------------------------------------------------------------------
+    def inject(self, **faults: bool) -> None:
+        """Switch hardware failures on or off: pump_failure, over_vacuum, limit_switch, load_cell_dead, estop."""
+        unknown = set(faults) - set(PlantFaults.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"SimDevice.inject: unknown fault(s) {sorted(unknown)}; "
+                             f"known: {sorted(PlantFaults.__dataclass_fields__)}")
+        with self.lock:
+            for name, on in faults.items():
+                setattr(self.firmware.plant.faults, name, bool(on))
+
+    @property
+    def truth(self) -> list[CycleTruth]:
+        """One entry per RUN_CYCLE accepted: true peak force, true vacuum, the grip and the effects."""
+        with self.lock:
+            return list(self.firmware.cycle_truths)
+
+    @property
+    def virtual_s(self) -> float:
+        return self.firmware.t_us * 1e-6
+
+    @property
+    def speed_factor(self) -> float:
+        """Virtual seconds per wall second so far."""
+        return self.virtual_s / self.wall_s if self.wall_s > 0 else 0.0
+
+    # -------------------------------------------------------------------------------------------
+    def _run(self) -> None:
+        try:
+            self._loop()
+        except BaseException as exc:  # surfaced to tests via .error; the port goes silent
+            self.error = exc
+            raise
+
+    def _loop(self) -> None:
+        fw = self.firmware
+        master = self._master
+        t_start = time.monotonic()
+        anchor_wall, anchor_virt = t_start, fw.t_us
+        anchor_speed: float | None = -1.0
+        last_write = t_start
+        while not self._stop.is_set():
+            now = time.monotonic()
+            self.wall_s = now - t_start
+            try:
+                data = os.read(master, 4096)
+            except (BlockingIOError, InterruptedError):
+                data = b""
+            except OSError:
+                data = b""
+            if data:
+                with self.lock:
+                    fw.feed(data)
+            if fw.wire and (len(fw.wire) >= WRITE_CHUNK or now - last_write >= WRITE_LATENCY_S):
+                last_write = now
+                try:
+                    n = os.write(master, fw.wire)
+                    del fw.wire[:n]
+                except (BlockingIOError, InterruptedError):
+                    pass
+                except OSError:
+                    fw.wire.clear()
+            if len(fw.wire) > WIRE_BACKLOG:
+                select.select([master], [master], [], 0.005)
+                anchor_speed = -1.0
+                continue
+            busy = fw.task is not None or fw.target_pa is not None or fw.motion.active
+            speed = 1.0 if self.realtime else (self.max_speed_factor if busy else self.idle_speed_factor)
+            if speed != anchor_speed:
+                anchor_wall, anchor_virt, anchor_speed = now, fw.t_us, speed
+            if speed is not None:
+                allowed_us = anchor_virt + (now - anchor_wall) * speed * 1e6
+                ahead_us = fw.t_us - allowed_us
+                if ahead_us >= 1000:
+                    select.select([master], [], [], min(ahead_us / speed * 1e-6, 0.002))
+                    continue
+            with self.lock:
+                for _ in range(BATCH_TICKS):
+                    fw.tick()
+            self.ticks += BATCH_TICKS

@@ -1,0 +1,608 @@
+"""SimFirmware: DEVICE.md implemented in Python on a virtual 1 ms control loop, bytes in and bytes out, no I/O."""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Callable, Generator
+from dataclasses import dataclass, field
+
+from cobs import cobs
+
+from jamrig.protocol import messages as m
+from jamrig.protocol.frame import MAX_ENCODED, crc16, encode_frame
+from jamrig.sim.effects import Effects
+from jamrig.sim.motion import Motion
+from jamrig.sim.params import RigParams
+from jamrig.sim.plant import GripTruth, Plant
+
+FW_VERSION = (0, 1, 0)
+TICK_US = 1000
+TICK_S = TICK_US * 1e-6
+INFO_MAX_VACUUM_PA = 85000
+INFO_MAX_SAMPLE_RATE_HZ = 500
+SAMPLES_PER_FRAME = 6
+BUILD_FLAGS = 0b010  # bit 1: e-stop input
+RING_CAPACITY = 32  # telemetry samples buffered on the device (an Uno has 2 KB of RAM)
+TX_ROOM = 64  # a SAMPLES frame is queued only when at most this many bytes wait in the UART buffer
+BATCH_TIMEOUT_US = 20000  # a SAMPLES frame leaves 20 ms after its first sample at the latest
+CONDITION_HOLD_US = 500000
+TARE_CONVERSIONS = 8
+CONVERSION_TIMEOUT_US = 500000
+LIMIT_ALLOWANCE_MM = 1.0  # the switch may stay closed this far below home (its own hysteresis)
+
+DEFAULT_CONFIG = m.DeviceConfig(
+    steps_per_mm=400, max_speed_um_s=20000, accel_um_s2=100000, travel_um=100000, home_speed_um_s=5000,
+    max_vacuum_pa=90000, pressure_tolerance_pa=1000, pressure_timeout_ms=10000, heartbeat_timeout_ms=2000,
+    sample_rate_hz=100, load_counts_per_n=20000, load_rated_n=50, hx711_rate_hz=80)
+
+ALLOWED_WHEN_FAULTED = {m.Hello.ID, m.GetConfig.ID, m.GetStatus.ID, m.Heartbeat.ID, m.Vent.ID, m.Abort.ID,
+                        m.ClearFault.ID}
+NEED_IDLE = {m.Home.ID, m.Tare.ID, m.Move.ID, m.SetConfig.ID, m.RunCycle.ID}
+F = m.FaultCode
+
+
+class _Trip(Exception):
+    """Raised inside a task generator to latch a fault from the control loop."""
+
+    def __init__(self, code: int, value_a: int = 0, value_b: int = 0) -> None:
+        super().__init__(code)
+        self.code, self.value_a, self.value_b = code, value_a, value_b
+
+
+@dataclass
+class CycleTruth:
+    """What really happened in one RUN_CYCLE (for tests): the plant's true peak and vacuum."""
+
+    cycle_id: int
+    target_vacuum_kpa: float
+    status: int = m.CycleStatus.COMPLETE
+    fault: int = F.NONE
+    peak_force_n: float = float("-inf")  # largest true force in phase 6
+    peak_force_sampled_n: float = float("-inf")  # largest true force at an HX711 conversion in phase 6
+    peak_counts: int = 0  # what CYCLE_RESULT reported
+    peak_position_steps: int = 0
+    vacuum_at_peak_kpa: float = 0.0  # true vacuum when the true peak occurred
+    grip: GripTruth | None = None
+    effects: dict[str, dict[str, float]] = field(default_factory=dict)
+
+
+class SimFirmware:
+    """The device: `feed(bytes)` for what the host sends, `tick()` per virtual ms, `wire` for what it sends.
+
+    The virtual UART carries baud/10 bytes per virtual second from `tx` into `wire`. `wall_clock` is
+    the clock the heartbeat watchdog measures the host's silence on (the host's clock).
+    """
+
+    def __init__(self, rig: RigParams, effects: Effects | None = None, seed: int = 0, baud: int = 115200,
+                 wall_clock: Callable[[], float] = time.monotonic) -> None:
+        self.plant = Plant(rig, effects, seed, dt_s=TICK_S)
+        self.effects = self.plant.effects
+        self.wall_clock = wall_clock
+        self.config = DEFAULT_CONFIG
+        self.t_us = 0
+        self.state = m.State.IDLE
+        self.phase = m.Phase.IDLE
+        self.fault = F.NONE
+        self.homed = False
+        self.tared = False
+        self.tare_offset = 0
+        self.position_steps = 0
+        self.motor_enabled = False
+        self.homing = False
+        self.motion = Motion()
+        self.pump = False
+        self.valve = False
+        self.vent = True
+        self.target_pa: int | None = None
+        self._reach: tuple[int, int] | None = None  # standalone SET_VACUUM: (target, deadline_us)
+        self.vacuum_pa = 0
+        self.limit = False
+        self.load_raw = 0
+        self.load_counts = 0
+        self._new_conv = False
+        self._last_conv_us = 0
+        self.task: Generator[None, None, None] | None = None
+        self.cycle: m.CycleParams | None = None
+        self.cycle_truths: list[CycleTruth] = []
+        self._peak_counts: int | None = None
+        self._peak_pos = 0
+        self.hb_armed = False
+        self.last_command_wall = wall_clock()
+        self.event_seq = 0
+        self.stream_seq = 0
+        self.commands_executed = 0
+        self.frames_bad = 0
+        self._last_key: tuple[int, int, bytes] | None = None
+        self._last_reply = b""
+        self._post_reply: list[Callable[[], None]] = []
+        self._rx = bytearray()
+        self._rx_overflow = False
+        self.tx = bytearray()
+        self.wire = bytearray()
+        self.baud = baud
+        self._bytes_per_tick = baud / 10.0 * TICK_S
+        self._credit = 0.0
+        self.ring: deque[tuple[int, m.Sample]] = deque()  # (counter, sample)
+        self._grips_before = 0
+        self.sample_counter = 0
+        self.dropped = 0
+        self._sample_period_us = 0.0
+        self._next_sample_us = 0.0
+        self._apply_config(self.config)
+
+    # ===========================================================================================
+    # host -> device bytes
+    def feed(self, data: bytes) -> None:
+        start = 0
+        while True:
+            end = data.find(0, start)
+            if end < 0:
+                self._rx_append(data[start:])
+                return
+            self._rx_append(data[start:end])
+            body = bytes(self._rx)
+            overflow = self._rx_overflow
+            self._rx.clear()
+            self._rx_overflow = False
+            if overflow:
+                self.frames_bad += 1
+            elif body:
+                self._on_frame(body)
+            start = end + 1
+
+    def _rx_append(self, chunk: bytes) -> None:
+        if self._rx_overflow or not chunk:
+            return
+        self._rx += chunk
+        if len(self._rx) > MAX_ENCODED:
+            self._rx.clear()
+            self._rx_overflow = True
+
+    def _on_frame(self, body: bytes) -> None:
+        try:
+            raw = cobs.decode(body)
+        except cobs.DecodeError:
+            self.frames_bad += 1
+            return
+        if len(raw) < m.HEADER_BYTES + m.CRC_BYTES or crc16(raw[:-2]) != int.from_bytes(raw[-2:], "little"):
+            self.frames_bad += 1
+            return
+        version, msg_id, seq = raw[0], raw[1], raw[2]
+        cls = m.MESSAGES.get(msg_id)
+        if version != m.PROTOCOL_VERSION or cls is None:
+            self.frames_bad += 1
+            return
+        self.last_command_wall = self.wall_clock()  # every decoded command restarts the watchdog
+        key = (seq, msg_id, raw[-2:])
+        if key == self._last_key:
+            self.tx += self._last_reply
+            return
+        if cls.DIRECTION != "host_to_device":
+            self._send_reply(m.Nak(command_id=msg_id, error=m.NakCode.UNKNOWN_COMMAND), seq)
+            return
+        try:
+            msg = cls.unpack_payload(raw[m.HEADER_BYTES:-2])
+        except m.LengthError:
+            self._send_reply(m.Nak(command_id=msg_id, error=m.NakCode.BAD_LENGTH), seq)
+            return
+        reply = self._execute(msg)
+        frame = self._send_reply(reply, seq)
+        if not isinstance(reply, m.Nak):
+            self._last_key = key
+            self._last_reply = frame
+            self.commands_executed += 1
+        for action in self._post_reply:
+            action()
+        self._post_reply.clear()
+
+    def _send_reply(self, reply: m.Message, seq: int) -> bytes:
+        frame = encode_frame(reply, seq)
+        self.tx += frame
+        return frame
+
+    def _emit(self, event: m.Message) -> None:
+        self.tx += encode_frame(event, self.event_seq)
+        self.event_seq = (self.event_seq + 1) & 0xFF
+
+    # ===========================================================================================
+    # commands
+    def _nak(self, msg: m.Message, code: int) -> m.Nak:
+        return m.Nak(command_id=msg.ID, error=code)
+
+    def _execute(self, msg: m.Message) -> m.Message:
+        mid = msg.ID
+        if self.state == m.State.FAULTED and mid not in ALLOWED_WHEN_FAULTED:
+            return self._nak(msg, m.NakCode.FAULTED)
+        if mid in NEED_IDLE and self.state != m.State.IDLE:
+            return self._nak(msg, m.NakCode.BUSY)
+        cfg = self.config
+        ack = m.Ack(command_id=mid)
+        if isinstance(msg, m.Hello):
+            self.hb_armed = True
+            return m.Info(protocol_version=m.PROTOCOL_VERSION, schema_hash=m.SCHEMA_HASH, fw_major=FW_VERSION[0],
+                          fw_minor=FW_VERSION[1], fw_patch=FW_VERSION[2], device_kind=m.DeviceKind.SIMULATED,
+                          build_flags=BUILD_FLAGS, max_vacuum_pa=INFO_MAX_VACUUM_PA, travel_um=cfg.travel_um,
+                          max_sample_rate_hz=INFO_MAX_SAMPLE_RATE_HZ, samples_per_frame=SAMPLES_PER_FRAME)
+        if isinstance(msg, m.GetConfig):
+            return m.Config(config=cfg)
+        if isinstance(msg, m.GetStatus):
+            return self.status()
+        if isinstance(msg, m.Heartbeat):
+            return ack
+        if isinstance(msg, m.SetConfig):
+            c = msg.config
+            if c.out_of_range() or c.hx711_rate_hz not in (10, 80) or c.sample_rate_hz > INFO_MAX_SAMPLE_RATE_HZ:
+                return self._nak(msg, m.NakCode.BAD_VALUE)
+            self._apply_config(c)
+            return ack
+        if isinstance(msg, m.Home):
+            self._start_task(self._home(), m.State.BUSY)
+            return ack
+        if isinstance(msg, m.Tare):
+            self._start_task(self._tare(), m.State.BUSY)
+            return ack
+        if isinstance(msg, m.Move):
+            if not (0 <= msg.target_um <= cfg.travel_um and 0 < msg.speed_um_s <= cfg.max_speed_um_s):
+                return self._nak(msg, m.NakCode.BAD_VALUE)
+            if not self.homed:
+                return self._nak(msg, m.NakCode.NOT_HOMED)
+            self._start_task(self._move(self._um_to_steps(msg.target_um), msg.speed_um_s), m.State.BUSY)
+            return ack
+        if isinstance(msg, m.SetVacuum):
+            if msg.target_pa > INFO_MAX_VACUUM_PA:
+                return self._nak(msg, m.NakCode.BAD_VALUE)
+            self._set_target(msg.target_pa)
+            self._reach = None
+            if msg.target_pa > 0 and self.state != m.State.CYCLE:
+                self._reach = (msg.target_pa, self.t_us + cfg.pressure_timeout_ms * 1000)
+            return ack
+        if isinstance(msg, m.Vent):
+            self._set_target(0)
+            self._reach = None
+            return ack
+        if isinstance(msg, m.RunCycle):
+            p = msg.params
+            if (p.out_of_range() or p.target_vacuum_pa > INFO_MAX_VACUUM_PA
+                    or p.conditioning_pa > INFO_MAX_VACUUM_PA or p.contact_depth_um > cfg.travel_um):
+                return self._nak(msg, m.NakCode.BAD_VALUE)
+            self.cycle = p
+            self.cycle_truths.append(CycleTruth(cycle_id=p.cycle_id, target_vacuum_kpa=p.target_vacuum_pa / 1000.0,
+                                                effects={k: dict(vars(v)) for k, v in self.effects.active().items()}))
+            self._start_task(self._cycle(p), m.State.CYCLE)
+            return ack
+        if isinstance(msg, m.Abort):
+            running = self.phase
+            self._safe_state()
+            if self.state != m.State.FAULTED:
+                self.state = m.State.IDLE
+            if self.cycle is not None:
+                self._post_reply.append(lambda: self._end_cycle(m.CycleStatus.ABORTED, F.ABORTED, running))
+            self.phase = m.Phase.IDLE
+            return ack
+        if isinstance(msg, m.ClearFault):
+            if self.state == m.State.FAULTED:
+                if self.fault in (F.LIMIT_SWITCH, F.HOMING_FAILED):
+                    self.homed = False
+                self.state = m.State.IDLE
+                self.fault = F.NONE
+            return ack
+        return self._nak(msg, m.NakCode.UNKNOWN_COMMAND)
+
+    def _apply_config(self, c: m.DeviceConfig) -> None:
+        self.config = c
+        self.plant.set_hx711_rate(c.hx711_rate_hz)
+        self._sample_period_us = 1e6 / c.sample_rate_hz if c.sample_rate_hz > 0 else 0.0
+        self._next_sample_us = float(self.t_us) + self._sample_period_us
+
+    def _um_to_steps(self, um: int) -> int:
+        return round(um * self.config.steps_per_mm / 1000)
+
+    def _start_task(self, gen: Generator[None, None, None], state: int) -> None:
+        self.task = gen
+        self.state = state
+
+    def status(self) -> m.Status:
+        return m.Status(state=self.state, phase=self.phase, fault=self.fault, flags=self.flags(),
+                        position_steps=self.position_steps, vacuum_pa=self.vacuum_pa, load_counts=self.load_counts,
+                        uptime_ms=(self.t_us // 1000) & 0xFFFFFFFF, commands_executed=self.commands_executed,
+                        samples_dropped=self.dropped, frames_bad=self.frames_bad & 0xFFFF)
+
+    def flags(self) -> int:
+        return ((1 if self.limit else 0) | (2 if self.pump else 0) | (4 if self.valve else 0)
+                | (8 if self.vent else 0) | (16 if self.motor_enabled else 0) | (32 if self.motion.active else 0)
+                | (64 if self.homed else 0) | (128 if self.tared else 0))
+
+    # ===========================================================================================
+    # actuators, safe state, faults
+    def _set_target(self, target_pa: int) -> None:
+        if target_pa <= 0:
+            self.target_pa = None
+            self.pump = self.valve = False
+            self.vent = True
+        else:
+            self.target_pa = target_pa
+            self.vent = False
+
+    def _safe_state(self) -> None:
+        self.motion.stop()
+        self.homing = False
+        self.task = None
+        self._set_target(0)
+        self._reach = None
+
+    def _fault(self, code: int, value_a: int = 0, value_b: int = 0) -> None:
+        running = self.phase
+        self._safe_state()
+        self.state = m.State.FAULTED
+        self.fault = code
+        self._emit(m.Fault(code=code, phase=running, value_a=_i32(value_a), value_b=_i32(value_b),
+                           t_us=self.t_us & 0xFFFFFFFF))
+        if self.cycle is not None:
+            self._end_cycle(m.CycleStatus.FAULTED, code, running)
+        self.phase = m.Phase.IDLE
+
+    def _end_cycle(self, status: int, fault: int, running_phase: int) -> None:
+        p = self.cycle
+        assert p is not None
+        if running_phase:
+            self._emit(m.PhaseEvent(cycle_id=p.cycle_id, phase=running_phase, entered=0, t_us=self.t_us & 0xFFFFFFFF))
+        peak = self._peak_counts if self._peak_counts is not None else 0
+        self._emit(m.CycleResult(cycle_id=p.cycle_id, status=status, fault=fault, peak_counts=_i32(peak),
+                                 peak_position_steps=_i32(self._peak_pos), t_us=self.t_us & 0xFFFFFFFF))
+        tr = self.cycle_truths[-1]
+        tr.status, tr.fault, tr.peak_counts, tr.peak_position_steps = status, fault, peak, self._peak_pos
+        if len(self.plant.grips) > self._grips_before:
+            tr.grip = self.plant.grips[-1]
+        self.cycle = None
+
+    def _check_faults(self) -> None:
+        cfg = self.config
+        pl = self.plant
+        if pl.faults.estop:
+            self._fault(F.ESTOP)
+        elif self.vacuum_pa > cfg.max_vacuum_pa:
+            self._fault(F.OVER_VACUUM, self.vacuum_pa, cfg.max_vacuum_pa)
+        elif (self.limit and self.motion.active and not self.homing
+              and self.position_steps > LIMIT_ALLOWANCE_MM * cfg.steps_per_mm):
+            self._fault(F.LIMIT_SWITCH, self.position_steps)
+        elif self._new_conv and abs(self.load_counts) > cfg.load_rated_n * abs(cfg.load_counts_per_n):
+            self._fault(F.OVERLOAD, self.load_counts)
+        elif self.t_us - self._last_conv_us > CONVERSION_TIMEOUT_US:
+            self._fault(F.LOAD_CELL_TIMEOUT, (self.t_us - self._last_conv_us) // 1000)
+        elif self._reach is not None and self.t_us >= self._reach[1]:
+            self._fault(F.PRESSURE_TIMEOUT, self.vacuum_pa, self._reach[0])
+        elif self.hb_armed and cfg.heartbeat_timeout_ms > 0:
+            silent_ms = (self.wall_clock() - self.last_command_wall) * 1000.0
+            if silent_ms > cfg.heartbeat_timeout_ms:
+                self._fault(F.HEARTBEAT_LOST, int(silent_ms))
+
+    # ===========================================================================================
+    # the control loop
+    def tick(self) -> None:
+        """One virtual millisecond: sensors, regulator, task, motion, plant, faults, telemetry, UART."""
+        self.t_us += TICK_US
+        pl = self.plant
+        conv = pl.take_conversion()
+        if conv is not None:
+            self.load_raw = conv
+            self._last_conv_us = self.t_us
+            self._new_conv = True
+            c = conv - self.tare_offset
+            self.load_counts = c if self.config.load_counts_per_n >= 0 else -c
+        else:
+            self._new_conv = False
+        self.vacuum_pa = round(pl.read_gauge_kpa() * 1000.0)
+        self.limit = pl.limit_closed
+        if self.target_pa is not None:
+            half = self.config.pressure_tolerance_pa // 2
+            if self.vacuum_pa < self.target_pa - half:
+                self.pump = self.valve = True
+            elif self.vacuum_pa > self.target_pa + half:
+                self.pump = self.valve = False
+            if self._reach is not None and abs(self.vacuum_pa - self._reach[0]) <= self.config.pressure_tolerance_pa:
+                self._reach = None
+        if self.task is not None:
+            try:
+                next(self.task)
+            except StopIteration:
+                self.task = None
+                if self.state in (m.State.BUSY, m.State.CYCLE):
+                    self.state = m.State.IDLE
+                self.phase = m.Phase.IDLE
+            except _Trip as trip:
+                self.task = None
+                self._fault(trip.code, trip.value_a, trip.value_b)
+        steps = self.motion.tick(TICK_S) if self.motion.active else 0
+        if steps:
+            self.position_steps += steps
+        pl.step(steps, self.pump, self.valve, self.vent)
+        if self.state != m.State.FAULTED:
+            self._check_faults()
+        if self.phase == m.Phase.LIFT and self.cycle is not None:
+            self._track_peak()
+        if self._sample_period_us and self.t_us >= self._next_sample_us:
+            self._take_sample()
+        if self.ring:
+            self._maybe_send_samples()
+        if self.tx:
+            self._credit += self._bytes_per_tick
+            n = int(self._credit)
+            if n:
+                n = min(n, len(self.tx))
+                self.wire += self.tx[:n]
+                del self.tx[:n]
+                self._credit -= n
+        else:
+            self._credit = 0.0
+
+    def _track_peak(self) -> None:
+        if self._peak_counts is None or self.load_counts > self._peak_counts:
+            self._peak_counts = self.load_counts
+            self._peak_pos = self.position_steps
+        tr = self.cycle_truths[-1]
+        f = self.plant.force_n
+        if f > tr.peak_force_n:
+            tr.peak_force_n = f
+            tr.vacuum_at_peak_kpa = self.plant.vacuum_kpa
+        if self._new_conv and f > tr.peak_force_sampled_n:
+            tr.peak_force_sampled_n = f
+
+    # ===========================================================================================
+    # telemetry
+    def _take_sample(self) -> None:
+        self._next_sample_us += self._sample_period_us
+        if self.t_us >= self._next_sample_us:  # never queue a backlog of sample times
+            self._next_sample_us = self.t_us + self._sample_period_us
+        if len(self.ring) < RING_CAPACITY:
+            self.ring.append((self.sample_counter, m.Sample(
+                t_us=self.t_us & 0xFFFFFFFF, position_steps=_i32(self.position_steps), vacuum_pa=_i32(self.vacuum_pa),
+                load_counts=_i32(self.load_counts), phase=self.phase, flags=self.flags())))
+        else:
+            self.dropped += 1
+        self.sample_counter = (self.sample_counter + 1) & 0xFFFFFFFF
+
+    def _maybe_send_samples(self) -> None:
+        ring = self.ring
+        if len(self.tx) > TX_ROOM:
+            return
+        first, oldest = ring[0]
+        if len(ring) < SAMPLES_PER_FRAME and (self.t_us - oldest.t_us) & 0xFFFFFFFF < BATCH_TIMEOUT_US:
+            return
+        batch = [ring.popleft()[1]]
+        expect = (first + 1) & 0xFFFFFFFF
+        while ring and len(batch) < SAMPLES_PER_FRAME and ring[0][0] == expect:  # consecutive counters only
+            batch.append(ring.popleft()[1])
+            expect = (expect + 1) & 0xFFFFFFFF
+        self.tx += encode_frame(m.Samples(first_counter=first, dropped_total=self.dropped, samples=tuple(batch)),
+                                self.stream_seq)
+        self.stream_seq = (self.stream_seq + 1) & 0xFF
+
+    # ===========================================================================================
+    # tasks (generators: one `yield` per control tick)
+    def _home(self) -> Generator[None, None, None]:
+        cfg = self.config
+        self.motor_enabled = True
+        if self.limit:
+            self.motion.reset(0)
+            self.position_steps = 0
+            self.homed = True
+            return
+        self.homed = False
+        max_steps = round((cfg.travel_um + 10000) * cfg.steps_per_mm / 1000)
+        start = self.position_steps
+        self.motion.start(start - max_steps, cfg.home_speed_um_s * cfg.steps_per_mm / 1000,
+                          cfg.accel_um_s2 * cfg.steps_per_mm / 1000)
+        self.homing = True
+        while True:
+            yield
+            if self.limit:
+                self.motion.reset(0)
+                self.position_steps = 0
+                self.homing = False
+                self.homed = True
+                return
+            if not self.motion.active:
+                self.homing = False
+                raise _Trip(F.HOMING_FAILED, start - self.position_steps)
+
+    def _tare(self) -> Generator[None, None, None]:
+        got: list[int] = []
+        waited_from = self.t_us
+        while len(got) < TARE_CONVERSIONS:
+            yield
+            if self._new_conv:
+                got.append(self.load_raw)
+                waited_from = self.t_us
+            elif self.t_us - waited_from > CONVERSION_TIMEOUT_US:
+                raise _Trip(F.LOAD_CELL_TIMEOUT, (self.t_us - waited_from) // 1000)
+        self.tare_offset = round(sum(got) / len(got))
+        c = self.load_raw - self.tare_offset
+        self.load_counts = c if self.config.load_counts_per_n >= 0 else -c
+        self.tared = True
+
+    def _move(self, target_steps: int, speed_um_s: int) -> Generator[None, None, None]:
+        cfg = self.config
+        self.motor_enabled = True
+        self.motion.start(target_steps, speed_um_s * cfg.steps_per_mm / 1000, cfg.accel_um_s2 * cfg.steps_per_mm / 1000)
+        while self.motion.active:
+            yield
+
+    def _wait_us(self, us: int) -> Generator[None, None, None]:
+        end = self.t_us + us
+        while self.t_us < end:
+            yield
+
+    def _wait_within(self, target_pa: int) -> Generator[None, None, None]:
+        cfg = self.config
+        deadline = self.t_us + cfg.pressure_timeout_ms * 1000
+        while abs(self.vacuum_pa - target_pa) > cfg.pressure_tolerance_pa:
+            if self.t_us >= deadline:
+                raise _Trip(F.PRESSURE_TIMEOUT, self.vacuum_pa, target_pa)
+            yield
+
+    def _wait_vented(self) -> Generator[None, None, None]:
+        cfg = self.config
+        deadline = self.t_us + cfg.pressure_timeout_ms * 1000
+        while self.vacuum_pa >= cfg.pressure_tolerance_pa:
+            if self.t_us >= deadline:
+                raise _Trip(F.PRESSURE_TIMEOUT, self.vacuum_pa, 0)
+            yield
+
+    def _phase(self, phase: int, body: Generator[None, None, None]) -> Generator[None, None, None]:
+        assert self.cycle is not None
+        cid = self.cycle.cycle_id
+        self.phase = phase
+        self._emit(m.PhaseEvent(cycle_id=cid, phase=phase, entered=1, t_us=self.t_us & 0xFFFFFFFF))
+        yield from body
+        self._emit(m.PhaseEvent(cycle_id=cid, phase=phase, entered=0, t_us=self.t_us & 0xFFFFFFFF))
+
+    def _cycle(self, p: m.CycleParams) -> Generator[None, None, None]:
+        self._peak_counts = None
+        self._peak_pos = 0
+        self._grips_before = len(self.plant.grips)
+        yield from self._phase(m.Phase.HOME, self._home())
+        yield from self._phase(m.Phase.TARE, self._tare())
+        yield from self._phase(m.Phase.CONDITION, self._condition(p))
+        yield from self._phase(m.Phase.APPROACH, self._approach(p))
+        yield from self._phase(m.Phase.JAM, self._jam(p))
+        yield from self._phase(m.Phase.LIFT, self._lift(p))
+        self._end_cycle(m.CycleStatus.COMPLETE, F.NONE, 0)
+
+    def _condition(self, p: m.CycleParams) -> Generator[None, None, None]:
+        for _ in range(p.conditioning_pulses):
+            self._set_target(p.conditioning_pa)
+            yield from self._wait_within(p.conditioning_pa)
+            yield from self._wait_us(CONDITION_HOLD_US)
+            self._set_target(0)
+            yield from self._wait_vented()
+
+    def _approach(self, p: m.CycleParams) -> Generator[None, None, None]:
+        target = self._um_to_steps(p.contact_depth_um)
+        if p.contact_depth_um > self.config.travel_um:
+            raise _Trip(F.TRAVEL_LIMIT, target)
+        yield from self._move(target, p.down_speed_um_s)
+
+    def _jam(self, p: m.CycleParams) -> Generator[None, None, None]:
+        if p.target_vacuum_pa == 0:
+            self._set_target(0)
+            yield from self._wait_us(p.settle_ms * 1000)
+            return
+        self._set_target(p.target_vacuum_pa)
+        yield from self._wait_within(p.target_vacuum_pa)
+        yield from self._wait_us(p.settle_ms * 1000)
+        for _ in range(p.reapply_count):
+            yield from self._wait_within(p.target_vacuum_pa)
+            yield from self._wait_us(p.settle_ms * 1000)
+
+    def _lift(self, p: m.CycleParams) -> Generator[None, None, None]:
+        target = max(0, self.position_steps - self._um_to_steps(p.lift_travel_um))
+        self._track_peak()
+        yield from self._move(target, p.lift_speed_um_s)
+        self._set_target(0)
+        yield from self._wait_vented()
+
+
+def _i32(v: int) -> int:
+    """Clamp to the wire's i32 range."""
+    return max(-(1 << 31), min((1 << 31) - 1, int(v)))
