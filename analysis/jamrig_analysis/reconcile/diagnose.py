@@ -305,10 +305,11 @@ def diagnose(al: Aligned, signals: list[Signal]) -> Diagnosis:
     best = eligible[0]
     gain = none_fit.bic - best.bic
     ok = True
-    if gain < BIC_MIN_GAIN:
+    backed = best in trace_backed
+    if gain < (-BIC_AMBIGUOUS if backed else BIC_MIN_GAIN):
         ok = False
         reasons.append(f"best candidate {best.name} improves BIC by only {gain:.1f} (< {BIC_MIN_GAIN:g})")
-    if np.isfinite(best.cv_rmse) and best.cv_rmse >= none_fit.cv_rmse:
+    if np.isfinite(best.cv_rmse) and best.cv_rmse >= none_fit.cv_rmse * (1.05 if backed else 1.0):
         ok = False
         reasons.append(f"{best.name} does not predict held-out setpoints/repeats better than the simulation")
     if np.isfinite(best.structure_z) and best.structure_z >= STRUCTURE_Z:
