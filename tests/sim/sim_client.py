@@ -11,8 +11,6 @@ import serial
 from jamrig.protocol import messages as m
 from jamrig.protocol.frame import Frame, FrameError, FrameReassembler, encode_frame
 
-FAST_CONFIG = dict(heartbeat_timeout_ms=0)
-
 
 @dataclass
 class Received:
