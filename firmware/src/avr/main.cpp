@@ -1,0 +1,34 @@
+// Firmware entry point (bare avr-libc): init, then the non-blocking control loop under the watchdog.
+#include <avr/interrupt.h>
+#include <avr/wdt.h>
+
+#include "../core/device.h"
+#include "adc.h"
+#include "board.h"
+#include "clock.h"
+
+namespace {
+jamrig::avr::UnoHal g_hal;
+jamrig::core::Device g_device(g_hal);
+}  // namespace
+
+// A call through an unset virtual slot cannot happen; should it, let the watchdog reset the board.
+extern "C" void __cxa_pure_virtual() {
+  cli();
+  wdt_enable(WDTO_15MS);
+  for (;;) {
+  }
+}
+
+int main() {
+  g_hal.init();
+  sei();
+  g_device.begin(jamrig::avr::micros(), jamrig::avr::reset_flags());
+  wdt_enable(WDTO_120MS);
+  for (;;) {
+    jamrig::avr::adc_poll();
+    g_device.poll(jamrig::avr::micros());
+    g_hal.set_led(g_device.state() == jamrig::proto::State::faulted);
+    wdt_reset();
+  }
+}

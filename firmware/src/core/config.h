@@ -1,0 +1,46 @@
+// Device configuration: defaults from DEVICE.md, validation of SET_CONFIG / RUN_CYCLE, unit conversions.
+#pragma once
+#include <stdint.h>
+
+#include "../protocol/messages_gen.h"
+
+namespace jamrig {
+namespace core {
+
+constexpr uint8_t kFwMajor = 0;
+constexpr uint8_t kFwMinor = 1;
+constexpr uint8_t kFwPatch = 0;
+constexpr uint32_t kInfoMaxVacuumPa = 85000;   // largest vacuum target accepted
+constexpr uint16_t kMaxSampleRateHz = 500;     // at 115200 baud
+constexpr uint8_t kSamplesPerFrame = 6;
+#ifdef JAMRIG_ESTOP
+constexpr uint16_t kBuildFlags = 1u << 1;  // INFO.build_flags bit 1: e-stop input fitted
+#else
+constexpr uint16_t kBuildFlags = 0;
+#endif
+constexpr uint32_t kHomingExtraUm = 10000;     // homing may run travel + 10 mm
+constexpr uint32_t kTareTimeoutMs = 500;       // longest gap between two HX711 conversions
+constexpr uint8_t kTareConversions = 8;
+constexpr uint32_t kConditionHoldMs = 500;
+constexpr uint32_t kSampleFlushUs = 20000;     // a SAMPLES frame leaves 20 ms after its first sample
+constexpr float kMaxStepRate = 20000.0f;       // steps/s the step interrupt sustains on the Uno
+constexpr float kMinStepRate = 0.5f;           // slowest step rate (2 s per step)
+
+proto::DeviceConfig default_config();
+
+// SET_CONFIG rules: schema limits, hx711_rate_hz 10 or 80, sample_rate_hz <= INFO maximum.
+bool config_valid(const proto::DeviceConfig& c);
+
+// RUN_CYCLE rules: schema limits, vacuum targets <= INFO maximum, contact depth within travel.
+bool cycle_valid(const proto::CycleParams& p, const proto::DeviceConfig& c);
+
+// Micrometres to whole steps (floor), exact for the schema's ranges without 64-bit arithmetic.
+int32_t um_to_steps(int32_t um, uint16_t steps_per_mm);
+
+// A rate in um/s (or um/s^2) to steps/s (or steps/s^2).
+inline float um_rate_to_steps(uint32_t um_rate, uint16_t steps_per_mm) {
+  return float(um_rate) * float(steps_per_mm) * 0.001f;
+}
+
+}  // namespace core
+}  // namespace jamrig

@@ -1,0 +1,470 @@
+// The device: command dispatch with NAK precedence, the control pass, faults, safe state, telemetry.
+#include "device.h"
+
+#include "../protocol/frame.h"
+#include "config.h"
+
+namespace jamrig {
+namespace core {
+
+namespace {
+
+bool allowed_when_faulted(uint8_t id) {
+  return id == proto::msg_id::HELLO || id == proto::msg_id::GET_CONFIG ||
+         id == proto::msg_id::GET_STATUS || id == proto::msg_id::HEARTBEAT ||
+         id == proto::msg_id::VENT || id == proto::msg_id::ABORT || id == proto::msg_id::CLEAR_FAULT;
+}
+
+bool needs_idle(uint8_t id) {
+  return id == proto::msg_id::HOME || id == proto::msg_id::TARE || id == proto::msg_id::MOVE ||
+         id == proto::msg_id::SET_CONFIG || id == proto::msg_id::RUN_CYCLE;
+}
+
+}  // namespace
+
+void Device::begin(uint32_t now_us, uint8_t reset_flags) {
+  now_us_ = now_us;
+  last_poll_us_ = now_us;
+  last_cmd_us_ = now_us;
+  reset_flags_ = reset_flags;
+  cfg_ = default_config();
+  load_.begin(now_us);
+  apply_config();
+  enter_safe();
+  state_ = proto::State::idle;
+}
+
+void Device::apply_config() {
+  load_.configure(cfg_.load_counts_per_n, cfg_.load_rated_n);
+  hal_.set_hx711_fast(cfg_.hx711_rate_hz == 80);
+  telemetry_.configure(cfg_.sample_rate_hz, now_us_);
+}
+
+void Device::enter_safe() {
+  motion_.stop(hal_);
+  hal_.set_pump(false);
+  hal_.set_valve(false);
+  hal_.set_vent(true);
+  hal_.set_motor_enable(false);
+  motor_on_ = false;
+  out_ = ValveOutputs{false, false, true};
+  regulator_.set_target(0);
+  vacuum_waiting_ = false;
+  op_ = Op::none;
+}
+
+void Device::phase_event(proto::Phase ph, bool entered) {
+  proto::PhaseEvent e;
+  e.cycle_id = cycle_.id();
+  e.phase = uint8_t(ph);
+  e.entered = entered ? 1 : 0;
+  e.t_us = now_us_;
+  link_.event(e);
+}
+
+void Device::end_cycle(proto::CycleStatus status, proto::FaultCode code) {
+  phase_event(cycle_.phase(), false);
+  proto::CycleResult r;
+  r.cycle_id = cycle_.id();
+  r.status = uint8_t(status);
+  r.fault = uint8_t(code);
+  r.peak_counts = cycle_.peak_counts();
+  r.peak_position_steps = cycle_.peak_position();
+  r.t_us = now_us_;
+  link_.event(r);
+  state_ = proto::State::idle;
+}
+
+void Device::raise_fault(const FaultInfo& f) {
+  bool in_cycle = state_ == proto::State::cycle;
+  proto::Phase ph = phase();
+  enter_safe();
+  fault_ = f.code;
+  proto::Fault e;
+  e.code = uint8_t(f.code);
+  e.phase = uint8_t(ph);
+  e.value_a = f.value_a;
+  e.value_b = f.value_b;
+  e.t_us = now_us_;
+  link_.event(e);
+  if (in_cycle) end_cycle(proto::CycleStatus::faulted, f.code);
+  state_ = proto::State::faulted;
+}
+
+uint8_t Device::flags() const {
+  uint8_t f = 0;
+  if (limit_) f |= proto::flag::limit_top;
+  if (out_.pump) f |= proto::flag::pump_on;
+  if (out_.valve) f |= proto::flag::valve_open;
+  if (out_.vent) f |= proto::flag::vent_open;
+  if (motor_on_) f |= proto::flag::motor_enabled;
+  if (hal_.step_busy()) f |= proto::flag::moving;
+  if (homed_) f |= proto::flag::homed;
+  if (load_.tared()) f |= proto::flag::tared;
+  return f;
+}
+
+void Device::set_vacuum_target(uint32_t pa) {
+  regulator_.set_target(pa);
+}
+
+void Device::start_home() {
+  hal_.set_motor_enable(true);
+  motor_on_ = true;
+  uint32_t max_steps = uint32_t(um_to_steps(int32_t(cfg_.travel_um + kHomingExtraUm), cfg_.steps_per_mm));
+  homing_.start(hal_, motion_, max_steps, um_rate_to_steps(cfg_.home_speed_um_s, cfg_.steps_per_mm),
+                um_rate_to_steps(cfg_.accel_um_s2, cfg_.steps_per_mm));
+}
+
+void Device::start_tare() {
+  load_.tare_start(now_us_);
+}
+
+void Device::start_move(int32_t target_steps, uint32_t speed_um_s) {
+  hal_.set_motor_enable(true);
+  motor_on_ = true;
+  motion_.start(hal_, target_steps, um_rate_to_steps(speed_um_s, cfg_.steps_per_mm),
+                um_rate_to_steps(cfg_.accel_um_s2, cfg_.steps_per_mm));
+}
+
+OpResult Device::poll_op(Op op, FaultInfo& f) {
+  switch (op) {
+    case Op::home: {
+      int32_t moved = 0;
+      OpResult r = homing_.poll(hal_, motion_, limit_, moved);
+      if (r == OpResult::done) homed_ = true;
+      if (r == OpResult::failed) {
+        f.code = proto::FaultCode::homing_failed;
+        f.value_a = moved;
+        f.value_b = 0;
+      }
+      return r;
+    }
+    case Op::tare: {
+      uint32_t waited = 0;
+      OpResult r = load_.tare_poll(now_us_, fresh_load_, waited);
+      if (r == OpResult::failed) {
+        f.code = proto::FaultCode::load_cell_timeout;
+        f.value_a = int32_t(waited);
+        f.value_b = 0;
+      }
+      return r;
+    }
+    case Op::move:
+      return motion_.active(hal_) ? OpResult::running : OpResult::done;
+    case Op::none:
+      break;
+  }
+  return OpResult::done;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Commands
+
+void Device::ack() {
+  ++executed_;
+  proto::Ack a;
+  a.command_id = cmd_id_;
+  link_.reply(hal_, a);
+}
+
+void Device::nak(proto::NakCode e) {
+  proto::Nak n;
+  n.command_id = cmd_id_;
+  n.error = uint8_t(e);
+  link_.reply(hal_, n);
+}
+
+// Unpacks one command (bad_length when the payload does not fit), gates it, runs its handler.
+template <class M>
+void Device::run(const proto::FrameView& f) {
+  M m;
+  if (!proto::unpack_payload(f.payload, f.payload_len, m)) return nak(proto::NakCode::bad_length);
+  if (gate(M::kId)) handle(m);
+}
+
+// Only the command ids are decoded here (not visit_payload, whose device-to-host unpackers
+// would cost the Uno flash for messages the device never receives); test_link.cpp checks
+// that every host-to-device id of the schema gets an answer other than unknown_command.
+void Device::dispatch(const Command& c) {
+  const proto::FrameView& f = c.frame;
+  cmd_id_ = f.msg_id;
+  switch (f.msg_id) {
+    case proto::Hello::kId: return run<proto::Hello>(f);
+    case proto::GetConfig::kId: return run<proto::GetConfig>(f);
+    case proto::SetConfig::kId: return run<proto::SetConfig>(f);
+    case proto::Home::kId: return run<proto::Home>(f);
+    case proto::Tare::kId: return run<proto::Tare>(f);
+    case proto::Move::kId: return run<proto::Move>(f);
+    case proto::SetVacuum::kId: return run<proto::SetVacuum>(f);
+    case proto::Vent::kId: return run<proto::Vent>(f);
+    case proto::RunCycle::kId: return run<proto::RunCycle>(f);
+    case proto::Abort::kId: return run<proto::Abort>(f);
+    case proto::Heartbeat::kId: return run<proto::Heartbeat>(f);
+    case proto::GetStatus::kId: return run<proto::GetStatus>(f);
+    case proto::ClearFault::kId: return run<proto::ClearFault>(f);
+    default: return nak(proto::NakCode::unknown_command);  // a device-to-host id
+  }
+}
+
+bool Device::gate(uint8_t id) {
+  if (state_ == proto::State::faulted && !allowed_when_faulted(id)) {
+    nak(proto::NakCode::faulted);
+    return false;
+  }
+  if (needs_idle(id) && state_ != proto::State::idle) {
+    nak(proto::NakCode::busy);
+    return false;
+  }
+  return true;
+}
+
+void Device::handle(const proto::Hello&) {
+  hb_armed_ = true;
+  ++executed_;
+  proto::Info i;
+  i.protocol_version = proto::kProtocolVersion;
+  i.schema_hash = proto::kSchemaHash;
+  i.fw_major = kFwMajor;
+  i.fw_minor = kFwMinor;
+  i.fw_patch = kFwPatch;
+  i.device_kind = uint8_t(proto::DeviceKind::firmware);
+  i.build_flags = kBuildFlags;
+  i.max_vacuum_pa = kInfoMaxVacuumPa;
+  i.travel_um = cfg_.travel_um;
+  i.max_sample_rate_hz = kMaxSampleRateHz;
+  i.samples_per_frame = kSamplesPerFrame;
+  link_.reply(hal_, i);
+  // The reset cause, once, when the last reset was not a plain power-on or reset button.
+  if (!reset_reported_ && (reset_flags_ & (reset_cause::watchdog | reset_cause::brown_out))) {
+    reset_reported_ = true;
+    proto::Log l;
+    l.level = 2;
+    const char* text = (reset_flags_ & reset_cause::watchdog) ? "reset: watchdog" : "reset: brown-out";
+    uint8_t n = 0;
+    while (text[n] != 0) {
+      l.text[n] = text[n];
+      ++n;
+    }
+    l.text_len = n;
+    link_.event(l);
+  }
+}
+
+void Device::handle(const proto::GetConfig&) {
+  ++executed_;
+  proto::Config c;
+  c.config = cfg_;
+  link_.reply(hal_, c);
+}
+
+void Device::handle(const proto::SetConfig& m) {
+  if (!config_valid(m.config)) return nak(proto::NakCode::bad_value);
+  cfg_ = m.config;
+  apply_config();
+  ack();
+}
+
+void Device::handle(const proto::Home&) {
+  ack();
+  state_ = proto::State::busy;
+  op_ = Op::home;
+  start_home();
+}
+
+void Device::handle(const proto::Tare&) {
+  ack();
+  state_ = proto::State::busy;
+  op_ = Op::tare;
+  start_tare();
+}
+
+void Device::handle(const proto::Move& m) {
+  if (m.target_um < 0 || uint32_t(m.target_um) > cfg_.travel_um || m.speed_um_s == 0 ||
+      m.speed_um_s > cfg_.max_speed_um_s)
+    return nak(proto::NakCode::bad_value);
+  if (!homed_) return nak(proto::NakCode::not_homed);
+  ack();
+  start_move(um_to_steps(m.target_um, cfg_.steps_per_mm), m.speed_um_s);
+  if (motion_.active(hal_)) {
+    state_ = proto::State::busy;
+    op_ = Op::move;
+  }
+}
+
+void Device::handle(const proto::SetVacuum& m) {
+  if (m.target_pa > kInfoMaxVacuumPa) return nak(proto::NakCode::bad_value);
+  ack();
+  set_vacuum_target(m.target_pa);
+  vacuum_waiting_ = m.target_pa > 0 && state_ != proto::State::cycle;
+  if (vacuum_waiting_) vacuum_wait_.start(now_us_, cfg_.pressure_timeout_ms);
+}
+
+void Device::handle(const proto::Vent&) {
+  ack();
+  set_vacuum_target(0);
+  vacuum_waiting_ = false;
+  out_ = ValveOutputs{false, false, true};
+  hal_.set_pump(false);
+  hal_.set_valve(false);
+  hal_.set_vent(true);
+}
+
+void Device::handle(const proto::RunCycle& m) {
+  if (!cycle_valid(m.params, cfg_)) return nak(proto::NakCode::bad_value);
+  ack();
+  vacuum_waiting_ = false;
+  state_ = proto::State::cycle;
+  cycle_.start(*this, m.params, now_us_);
+}
+
+void Device::handle(const proto::Abort&) {
+  bool in_cycle = state_ == proto::State::cycle;
+  enter_safe();
+  ack();
+  if (in_cycle) end_cycle(proto::CycleStatus::aborted, proto::FaultCode::aborted);
+  if (state_ != proto::State::faulted) state_ = proto::State::idle;
+}
+
+void Device::handle(const proto::Heartbeat&) {
+  ack();
+}
+
+void Device::handle(const proto::GetStatus&) {
+  ++executed_;
+  proto::Status s;
+  s.state = uint8_t(state_);
+  s.phase = uint8_t(phase());
+  s.fault = uint8_t(fault_);
+  s.flags = flags();
+  s.position_steps = hal_.step_position();
+  s.vacuum_pa = vacuum_pa_;
+  s.load_counts = load_.counts();
+  s.uptime_ms = uptime_ms_;
+  s.commands_executed = executed_;
+  s.samples_dropped = telemetry_.dropped();
+  s.frames_bad = link_.frames_bad();
+  link_.reply(hal_, s);
+}
+
+void Device::handle(const proto::ClearFault&) {
+  if (state_ == proto::State::faulted) {
+    if (fault_ == proto::FaultCode::limit_switch || fault_ == proto::FaultCode::homing_failed)
+      homed_ = false;
+    fault_ = proto::FaultCode::none;
+    state_ = proto::State::idle;
+  }
+  ack();
+}
+
+// ---------------------------------------------------------------------------------------------
+// The control pass
+
+void Device::take_sample() {
+  proto::Sample s;
+  s.t_us = now_us_;
+  s.position_steps = hal_.step_position();
+  s.vacuum_pa = vacuum_pa_;
+  s.load_counts = load_.counts();
+  s.phase = uint8_t(phase());
+  s.flags = flags();
+  telemetry_.push(s);
+}
+
+void Device::send_samples() {
+  proto::Samples msg;
+  if (!telemetry_.ready(now_us_, msg)) return;
+  // Header + counters + samples + CRC, plus COBS overhead and the delimiter.
+  uint16_t wire = uint16_t(proto::kHeaderBytes + 8 + proto::Sample::kSize * msg.samples_count +
+                           proto::kCrcBytes + 2);
+  if (!link_.stream_room(hal_, wire)) return;
+  link_.stream(hal_, msg);
+  telemetry_.pop(msg.samples_count);
+}
+
+void Device::poll(uint32_t now_us) {
+  uint32_t dt = now_us - last_poll_us_;
+  last_poll_us_ = now_us;
+  now_us_ = now_us;
+  uptime_rem_us_ += dt;
+  uptime_ms_ += uptime_rem_us_ / 1000u;
+  uptime_rem_us_ %= 1000u;
+
+  // Inputs. The switch is read before the step generator's state (see faults.cpp).
+  vacuum_mv_ = hal_.vacuum_mv();
+  vacuum_pa_ = vacuum_pa_from_mv(vacuum_mv_);
+  fresh_load_ = load_.poll(hal_, now_us);
+  limit_ = hal_.limit_top();
+
+  // Faults first: a fault reaches the safe state in this pass, before anything else runs.
+  FaultInfo f{proto::FaultCode::none, 0, 0};
+  if (state_ != proto::State::faulted) {
+    bool homing = (state_ == proto::State::busy && op_ == Op::home) ||
+                  (state_ == proto::State::cycle && cycle_.phase() == proto::Phase::home);
+    FaultInputs in;
+    in.vacuum_pa = vacuum_pa_;
+    in.vacuum_mv = vacuum_mv_;
+    in.sensor_out_of_range = vacuum_sensor_out_of_range(vacuum_mv_);
+    in.limit_top = limit_;
+    in.estop = hal_.estop();
+    in.moving = hal_.step_busy();
+    in.homing = homing;
+    in.position = hal_.step_position();
+    in.limit_zone = int32_t(cfg_.steps_per_mm / 2u);
+    in.travel_steps = um_to_steps(int32_t(cfg_.travel_um), cfg_.steps_per_mm);
+    in.heartbeat_armed = hb_armed_;
+    in.ms_since_command = uint32_t(now_us - last_cmd_us_) / 1000u;
+    in.overloaded = load_.overloaded();
+    in.load_counts = load_.counts();
+    in.load_watched = state_ == proto::State::cycle && cycle_.phase() >= proto::Phase::condition;
+    in.ms_since_conversion = load_.ms_since_conversion(now_us);
+    if (check_faults(in, cfg_, f)) raise_fault(f);
+  }
+
+  // Commands (a bounded number of frames per pass).
+  for (uint8_t i = 0; i < 4; ++i) {
+    Command c;
+    Link::Rx r = link_.poll(hal_, c);
+    if (r == Link::Rx::none) break;
+    last_cmd_us_ = now_us;
+    if (r == Link::Rx::command) dispatch(c);
+  }
+
+  // Operations.
+  if (state_ == proto::State::busy) {
+    OpResult r = poll_op(op_, f);
+    if (r == OpResult::done) {
+      state_ = proto::State::idle;
+      op_ = Op::none;
+    } else if (r == OpResult::failed) {
+      raise_fault(f);
+    }
+  } else if (state_ == proto::State::cycle) {
+    OpResult r = cycle_.poll(*this, now_us, f);
+    if (r == OpResult::done) end_cycle(proto::CycleStatus::complete, proto::FaultCode::none);
+    else if (r == OpResult::failed) raise_fault(f);
+  }
+  if (vacuum_waiting_) {
+    if (regulator_.within(vacuum_pa_, cfg_.pressure_tolerance_pa)) {
+      vacuum_waiting_ = false;
+    } else if (vacuum_wait_.expired(now_us)) {
+      FaultInfo t{proto::FaultCode::pressure_timeout, vacuum_pa_, int32_t(regulator_.target())};
+      raise_fault(t);
+    }
+  }
+
+  // Outputs.
+  if (state_ != proto::State::faulted) out_ = regulator_.update(vacuum_pa_, cfg_.pressure_tolerance_pa);
+  hal_.set_pump(out_.pump);
+  hal_.set_valve(out_.valve);
+  hal_.set_vent(out_.vent);
+  motion_.update(hal_);
+
+  // Transmit (replies, events, then a ready SAMPLES batch), then this pass's sample.
+  link_.flush(hal_);
+  send_samples();
+  if (telemetry_.due(now_us)) take_sample();
+}
+
+}  // namespace core
+}  // namespace jamrig

@@ -1,0 +1,116 @@
+// The device: owns every core component, dispatches commands and runs one control pass per poll().
+#pragma once
+#include <stdint.h>
+
+#include "../protocol/messages_gen.h"
+#include "cycle.h"
+#include "faults.h"
+#include "hal.h"
+#include "homing.h"
+#include "link.h"
+#include "loadcell.h"
+#include "motion.h"
+#include "telemetry.h"
+#include "vacuum.h"
+
+namespace jamrig {
+namespace core {
+
+class Device {
+ public:
+  explicit Device(Hal& hal) : hal_(hal) {}
+
+  // Power-up: the safe state, default configuration; reset_flags are reset_cause bits.
+  void begin(uint32_t now_us, uint8_t reset_flags);
+  // One control pass: inputs, commands, operations, faults, outputs, telemetry, transmit.
+  void poll(uint32_t now_us);
+
+  proto::State state() const { return state_; }
+  proto::FaultCode fault() const { return fault_; }
+  proto::Phase phase() const { return state_ == proto::State::cycle ? cycle_.phase() : proto::Phase::idle; }
+  uint8_t flags() const;
+  const proto::DeviceConfig& config() const { return cfg_; }
+  uint32_t commands_executed() const { return executed_; }
+  uint16_t frames_bad() const { return link_.frames_bad(); }
+  uint32_t samples_dropped() const { return telemetry_.dropped(); }
+  int32_t vacuum_pa() const { return vacuum_pa_; }
+  int32_t load_counts() const { return load_.counts(); }
+  bool homed() const { return homed_; }
+  uint32_t vacuum_target() const { return regulator_.target(); }
+
+  // Command handlers (called by the dispatcher with the decoded message).
+  void handle(const proto::Hello& m);
+  void handle(const proto::GetConfig& m);
+  void handle(const proto::SetConfig& m);
+  void handle(const proto::Home& m);
+  void handle(const proto::Tare& m);
+  void handle(const proto::Move& m);
+  void handle(const proto::SetVacuum& m);
+  void handle(const proto::Vent& m);
+  void handle(const proto::RunCycle& m);
+  void handle(const proto::Abort& m);
+  void handle(const proto::Heartbeat& m);
+  void handle(const proto::GetStatus& m);
+  void handle(const proto::ClearFault& m);
+  template <class M>
+  void handle(const M&) {}
+  // NAK precedence after bad_length: faulted, then busy; false when the command was refused.
+  bool gate(uint8_t id);  // device-to-host messages never reach here (NAKed before decoding)
+
+ private:
+  friend class Cycle;
+  enum class Op : uint8_t { none, home, tare, move };
+
+  void dispatch(const Command& c);
+  template <class M>
+  void run(const proto::FrameView& f);
+  void ack();
+  void nak(proto::NakCode e);
+  void enter_safe();
+  void raise_fault(const FaultInfo& f);
+  void end_cycle(proto::CycleStatus status, proto::FaultCode code);
+  void phase_event(proto::Phase ph, bool entered);
+  void apply_config();
+  void start_home();
+  void start_tare();
+  void start_move(int32_t target_steps, uint32_t speed_um_s);
+  OpResult poll_op(Op op, FaultInfo& f);
+  void set_vacuum_target(uint32_t pa);
+  void take_sample();
+  void send_samples();
+
+  Hal& hal_;
+  Link link_;
+  Telemetry telemetry_;
+  Motion motion_;
+  Homing homing_;
+  LoadCell load_;
+  VacuumRegulator regulator_;
+  Deadline vacuum_wait_;
+  Cycle cycle_;
+  proto::DeviceConfig cfg_;  // set by begin()
+  proto::State state_ = proto::State::idle;
+  proto::FaultCode fault_ = proto::FaultCode::none;
+  Op op_ = Op::none;
+  uint8_t cmd_id_ = 0;
+  uint8_t reset_flags_ = 0;
+  bool reset_reported_ = false;
+  bool homed_ = false;
+  bool motor_on_ = false;
+  bool hb_armed_ = false;
+  bool vacuum_waiting_ = false;
+  bool fresh_load_ = false;
+  bool limit_ = false;
+  uint16_t vacuum_mv_ = 0;
+  int32_t vacuum_pa_ = 0;
+  ValveOutputs out_{false, false, true};
+  uint32_t now_us_ = 0;
+  uint32_t last_cmd_us_ = 0;
+  uint32_t uptime_ms_ = 0;
+  uint32_t uptime_rem_us_ = 0;
+  uint32_t last_poll_us_ = 0;
+  uint32_t executed_ = 0;
+};
+
+}  // namespace core
+}  // namespace jamrig

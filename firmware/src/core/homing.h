@@ -1,0 +1,24 @@
+// Homing: move up at the homing speed until the top switch closes, then zero the position.
+#pragma once
+#include <stdint.h>
+
+#include "hal.h"
+#include "loadcell.h"
+#include "motion.h"
+
+namespace jamrig {
+namespace core {
+
+class Homing {
+ public:
+  // Starts homing with up to `max_steps` of travel up.
+  void start(Hal& hal, Motion& motion, uint32_t max_steps, float rate, float accel);
+  // done: switch found, position zeroed. failed: no switch within max_steps (steps_moved says).
+  OpResult poll(Hal& hal, Motion& motion, bool limit_closed, int32_t& steps_moved);
+
+ private:
+  int32_t start_pos_ = 0;
+};
+
+}  // namespace core
+}  // namespace jamrig

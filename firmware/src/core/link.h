@@ -1,0 +1,93 @@
+// Link layer: frames in, duplicate detection with the cached reply, ordered replies and events out.
+#pragma once
+#include <stdint.h>
+
+#include "../protocol/frame.h"
+#include "hal.h"
+
+namespace jamrig {
+namespace core {
+
+#ifndef JAMRIG_EVENT_FIFO
+#define JAMRIG_EVENT_FIFO 80
+#endif
+
+// A decoded command frame and its duplicate-detection key.
+struct Command {
+  proto::FrameView frame;
+  uint16_t crc;
+};
+
+class Link {
+ public:
+  enum class Rx : uint8_t { none, command, duplicate };
+
+  // Reads bytes until a whole frame arrives. command: a new command for the caller to answer
+  // with reply(). duplicate: a retransmission, already answered from the cache. Frames that
+  // fail to decode are counted in frames_bad() and get no reply. Reads nothing while a reply
+  // still waits for room in the transmit queue.
+  Rx poll(Hal& hal, Command& cmd);
+
+  // Answers the command last returned by poll(): encodes into the reply cache and sends it.
+  // The largest reply (CONFIG) framed: header, payload, CRC, COBS overhead and delimiter.
+  static constexpr uint8_t kReplyMax = uint8_t(proto::kHeaderBytes + proto::Config::kFixedSize + proto::kCrcBytes + 2);
+
+  template <class M>
+  void reply(Hal& hal, const M& msg) {
+    static_assert(proto::kHeaderBytes + M::kFixedSize + proto::kCrcBytes + 2 <= kReplyMax,
+                  "reply larger than the reply cache");
+    cache_len_ = uint8_t(proto::encode_message(msg, key_seq_, cache_));
+    cache_valid_ = true;
+    reply_pending_ = true;
+    flush(hal);
+  }
+
+  // Queues an event under the next event sequence number; a full queue drops it (the host sees
+  // the gap in the sequence numbers).
+  template <class M>
+  void event(const M& msg) {
+    uint8_t wire[proto::kMaxWire];
+    uint8_t n = uint8_t(proto::encode_message(msg, event_seq_++, wire));
+    queue_event(wire, n);
+  }
+
+  // Sends what waits: the pending reply first, then queued events, whole frames only.
+  void flush(Hal& hal);
+  // True when nothing waits and `wire_bytes` fit in the transmit queue (for telemetry).
+  bool stream_room(Hal& hal, uint16_t wire_bytes) const;
+  // Encodes and sends a stream frame (SAMPLES) with its own running sequence number.
+  template <class M>
+  void stream(Hal& hal, const M& msg) {
+    uint8_t wire[proto::kMaxWire];
+    uint8_t n = uint8_t(proto::encode_message(msg, stream_seq_++, wire));
+    hal.tx_write(wire, n);
+  }
+
+  uint16_t frames_bad() const { return frames_bad_; }
+  uint32_t events_dropped() const { return events_dropped_; }
+
+  // True for every message id in the schema (device-to-host ones too).
+  static bool known_id(uint8_t id);
+  uint8_t event_seq() const { return event_seq_; }
+
+ private:
+  void queue_event(const uint8_t* wire, uint8_t n);
+
+  proto::FrameReceiver rx_;
+  uint8_t cache_[kReplyMax];
+  uint8_t fifo_[JAMRIG_EVENT_FIFO];
+  uint8_t fifo_len_ = 0;
+  uint8_t cache_len_ = 0;
+  bool cache_valid_ = false;
+  bool reply_pending_ = false;
+  uint8_t key_seq_ = 0;
+  uint8_t key_id_ = 0;
+  uint16_t key_crc_ = 0;
+  uint8_t event_seq_ = 0;
+  uint8_t stream_seq_ = 0;
+  uint16_t frames_bad_ = 0;
+  uint32_t events_dropped_ = 0;
+};
+
+}  // namespace core
+}  // namespace jamrig
