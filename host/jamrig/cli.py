@@ -259,6 +259,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args))
+    except KeyboardInterrupt:
+        print(f"jamrig {args.command}: interrupted", file=sys.stderr)
+        return 130
     except (CampaignError, RecordingError, LinkError, FileExistsError, ValueError, OSError) as exc:
         print(f"jamrig {args.command}: {exc}", file=sys.stderr)
         return 1

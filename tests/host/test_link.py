@@ -49,10 +49,11 @@ def test_faulty_port_injects_at_the_requested_rate() -> None:
     loop = serial.serial_for_url("loop://", timeout=0.01)
     port = FaultyPort(loop, FaultSpec(ber=0.01, seed=5, directions="to_device"))
     data = bytes(range(1, 256)) * 400
-    for i in range(0, len(data), 1000):
+    received = b""
+    for i in range(0, len(data), 1000):  # loop:// holds only 4 KiB
         port.write(data[i : i + 1000])
+        received += loop.read(1000)
     assert 0.007 * len(data) < port.counts.flipped < 0.013 * len(data)
-    received = loop.read(len(data))
     assert len(received) == len(data)
     assert sum(a != b for a, b in zip(received, data, strict=True)) == port.counts.flipped
 

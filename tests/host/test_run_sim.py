@@ -44,6 +44,17 @@ def wait_for_cycles(path: Path, n: int, timeout_s: float = 60.0) -> None:
     raise AssertionError(f"{path} did not reach {n} cycles in {timeout_s} s")
 
 
+def wait_for_journal(path: Path, min_bytes: int = 2000, timeout_s: float = 30.0) -> None:
+    """Until the cycle in progress has samples in its journal."""
+    journal = path.with_name(path.name + ".journal")
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if journal.exists() and journal.stat().st_size > min_bytes:
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"no cycle in progress in {path} after {timeout_s} s")
+
+
 def test_smoke_campaign_peaks_match_the_plant_truth(tmp_path: Path) -> None:
     out = tmp_path / "smoke.h5"
     result = run_campaign(load_campaign(SMOKE), out, backend="sim", seed=4)
@@ -59,7 +70,7 @@ def test_smoke_campaign_peaks_match_the_plant_truth(tmp_path: Path) -> None:
         assert np.all(np.diff(phases.astype(int)) >= 0)  # phases in order
         assert c.samples_lost == 0
         # the extracted holding force matches the plant's true peak within the load cell's noise
-        assert c.peak_force_n == pytest.approx(t.peak_force_n, abs=0.05 + 0.02 * t.peak_force_n)
+        assert c.peak_force_n == pytest.approx(t.peak_force_sampled_n, abs=0.05 + 0.02 * t.peak_force_sampled_n)
         assert np.all(np.diff(c.traces["sample_counter"].astype(np.int64)) == 1)
         lift = phases == 6
         assert np.nanmax(c.traces["pressure_kpa"][lift]) == pytest.approx(c.setpoint_kpa, abs=2.0)
@@ -141,9 +152,9 @@ def test_ctrl_c_once_stops_after_the_cycle_twice_aborts(tmp_path: Path) -> None:
     out2 = tmp_path / "twice.h5"
     p = _spawn_run(out2, camp)
     wait_for_cycles(out2, 1)
-    time.sleep(0.3)  # inside the next cycle
+    wait_for_journal(out2)  # inside the next cycle
     p.send_signal(signal.SIGINT)
-    time.sleep(0.1)
+    time.sleep(0.05)
     p.send_signal(signal.SIGINT)
     _, stderr = p.communicate(timeout=60)
     assert "aborting now" in stderr
@@ -159,10 +170,7 @@ def test_kill_9_of_the_host_then_resume_repeats_the_interrupted_cycle(tmp_path: 
     out = tmp_path / "killed.h5"
     p = _spawn_run(out, camp)
     wait_for_cycles(out, 1)
-    journal = out.with_name(out.name + ".journal")
-    deadline = time.monotonic() + 30
-    while not (journal.exists() and journal.stat().st_size > 2000) and time.monotonic() < deadline:
-        time.sleep(0.01)  # part-way through cycle 2: its samples are in the journal
+    wait_for_journal(out)  # part-way through cycle 2: its samples are in the journal
     p.send_signal(signal.SIGKILL)
     p.wait()
     rec = read_recording(out)  # opens: the file was never half-written

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import queue
 import time
 from collections.abc import Callable
@@ -43,12 +44,15 @@ class RawCycle:
     fault: m.Fault | None = None
     samples_lost: int = 0
     last_counter: int | None = None
+    last_phase: int = 0
+    idle_after: int = 0  # phase-0 samples seen after the cycle's samples (the cycle is over)
+    result_lost: bool = False  # CYCLE_RESULT never arrived; the end was seen in the telemetry
 
 
 def event_dict(msg: m.Message, t0_us: int | None) -> dict:
     d: dict = {"kind": msg.NAME}
-    for name in msg.__dataclass_fields__:
-        d[name] = getattr(msg, name)
+    for f in dataclasses.fields(msg):
+        d[f.name] = getattr(msg, f.name)
     t_us = d.get("t_us")
     if t_us is not None and t0_us is not None:
         d["t_s"] = ((t_us - t0_us) & 0xFFFFFFFF) * 1e-6
@@ -79,8 +83,13 @@ class CycleCollector:
             except queue.Empty:
                 return
 
-    def collect(self, cycle_id: int, raw: RawCycle, abort: Callable[[], None]) -> RawCycle:
-        """Blocks until CYCLE_RESULT for cycle_id; raises CycleInterrupted otherwise."""
+    def collect(self, cycle_id: int, raw: RawCycle, abort: Callable[[], None],
+                status: Callable[[], m.Status]) -> RawCycle:
+        """Blocks until the cycle ends; raises CycleInterrupted unless it completed.
+
+        Events are not retransmitted, so a CYCLE_RESULT lost on the line is not waited for: when
+        the telemetry shows the device back in phase 0, STATUS says how the cycle ended.
+        """
         last_rx = time.monotonic()
         abort_sent_s: float | None = None
         while True:
@@ -103,6 +112,19 @@ class CycleCollector:
                 continue
             last_rx = time.monotonic()
             self._handle(item, cycle_id, raw)
+            if raw.result is None and raw.idle_after >= 3:
+                raw.result_lost = True
+                raw.events.append({"kind": "cycle_result_lost"})
+                try:
+                    st = status()
+                except LinkError as exc:
+                    raise CycleInterrupted("interrupted", f"link lost: {exc}") from exc
+                if st.state == m.State.FAULTED:
+                    fault = m.FaultCode(st.fault).name.lower()
+                    raise CycleInterrupted("faulted", f"device fault: {fault}", fault)
+                if abort_sent_s is not None:
+                    raise CycleInterrupted("aborted", "cycle aborted", "aborted")
+                return raw
             if raw.result is not None:
                 status = m.CycleStatus(raw.result.status)
                 if status == m.CycleStatus.COMPLETE:
@@ -117,8 +139,16 @@ class CycleCollector:
         if isinstance(msg, m.Samples):
             rows = []
             for i, s in enumerate(msg.samples):
-                if s.phase == 0 or raw.t0_us is None:
+                if s.phase == 0:
+                    if raw.rows or rows:
+                        raw.idle_after += 1
                     continue
+                if raw.t0_us is None:  # PHASE_EVENT(home) lost on the line
+                    raw.t0_us = s.t_us
+                if s.phase != raw.last_phase:
+                    raw.last_phase = s.phase
+                    if self.on_phase is not None:
+                        self.on_phase(s.phase)
                 counter = (msg.first_counter + i) & 0xFFFFFFFF
                 if raw.last_counter is not None:
                     gap = (counter - raw.last_counter - 1) & 0xFFFFFFFF
@@ -135,8 +165,6 @@ class CycleCollector:
                 return
             if msg.phase == m.Phase.HOME and msg.entered and raw.t0_us is None:
                 raw.t0_us = msg.t_us
-            if msg.entered and self.on_phase is not None:
-                self.on_phase(msg.phase)
         elif isinstance(msg, m.CycleResult):
             if msg.cycle_id != cycle_id:
                 return

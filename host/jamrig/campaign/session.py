@@ -193,7 +193,7 @@ class Session:
         collector.drain()
         try:
             self.device.run_cycle(params)
-            collector.collect(params.cycle_id, raw, self.device.abort)
+            collector.collect(params.cycle_id, raw, self.device.abort, self.device.status)
         except (CycleInterrupted, LinkError) as exc:
             if isinstance(exc, LinkError):
                 exc = CycleInterrupted("interrupted", f"link lost: {exc}")
