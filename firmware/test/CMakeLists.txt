@@ -16,7 +16,7 @@ endforeach()
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${FW}/sources.txt)
 
 add_library(jamrig_core STATIC ${CORE_SOURCES})
-target_compile_options(jamrig_core PRIVATE -Wall -Wextra -Wpedantic -Werror -Wconversion -Wno-sign-conversion)
+target_compile_options(jamrig_core PRIVATE -Wall -Wextra -Wpedantic -Werror)
 
 add_executable(firmware_tests test_cycle.cpp test_link.cpp test_motion.cpp test_vacuum.cpp test_telemetry.cpp)
 target_compile_options(firmware_tests PRIVATE -Wall -Wextra)

@@ -146,7 +146,7 @@ struct Frame {
 class Rig {
  public:
   FakeHal hal;
-  core::Device dev{hal};
+  core::Device dev{};  // value-initialised: every member zero until begin()
   uint64_t t_us = 0;
   uint32_t poll_us = 1000;
   std::vector<Frame> frames;
@@ -155,7 +155,7 @@ class Rig {
   uint64_t last_hb_us = 0;
 
   explicit Rig(uint8_t reset_flags = core::reset_cause::power_on) {
-    dev.begin(0, reset_flags);
+    dev.begin(hal, 0, reset_flags);
   }
 
   void poll_once() {

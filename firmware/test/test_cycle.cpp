@@ -230,7 +230,7 @@ std::vector<FaultCase> fault_cases() {
   v.push_back({"homing_failed", FaultCode::homing_failed, Phase::home,
                [](Rig& r) { r.hal.switch_at = -1000000; }, false});
   v.push_back({"tare_timeout", FaultCode::load_cell_timeout, Phase::tare, [](Rig& r) { r.hal.hx_silent = true; }, false});
-  for (Phase ph : {Phase::condition, Phase::approach, Phase::jam, Phase::lift})
+  for (Phase ph : {Phase::home, Phase::condition, Phase::approach, Phase::jam, Phase::lift})
     v.push_back({"load_cell_stale", FaultCode::load_cell_timeout, ph, [](Rig& r) { r.hal.hx_silent = true; }, false});
   v.push_back({"condition_pressure", FaultCode::pressure_timeout, Phase::condition,
                [](Rig& r) { r.hal.pump_max_pa = 20000; }, false});
@@ -239,6 +239,17 @@ std::vector<FaultCase> fault_cases() {
                [](Rig& r) { r.hal.vent_tau_s = 1e9; }, false});
   for (Phase ph : {Phase::approach, Phase::lift}) {
     v.push_back({"limit_switch", FaultCode::limit_switch, ph, [](Rig& r) { r.hal.force_limit = 1; }, true});
+    v.push_back({"limit_in_release_zone", FaultCode::limit_switch, ph,
+                 [](Rig& r) {
+                   // Closed within 1 mm below home is the switch's release travel, not a hit:
+                   // no fault until the carriage is beyond it.
+                   r.hal.force_limit = 1;
+                   r.hal.position = 300;
+                   r.poll_once();
+                   EXPECT_NE(r.dev.state(), proto::State::faulted);
+                   r.hal.position = 420;
+                 },
+                 true});
     v.push_back({"travel_limit", FaultCode::travel_limit, ph, [](Rig& r) { r.hal.position += 50000; }, true});
   }
   return v;
@@ -293,11 +304,12 @@ TEST_P(FaultInPhase, ReachesTheSafeStateReportsAndLatches) {
   EXPECT_EQ(uint8_t(ev[2].seq), uint8_t(ev[1].seq + 1));
 
   if (c.code == FaultCode::heartbeat_lost) {
-    EXPECT_GE(f.value_a, 300);
+    EXPECT_GE(f.value_a, 301);
     EXPECT_LE(f.value_a, 302);
   }
   if (c.code == FaultCode::over_vacuum) {
-    EXPECT_EQ(f.value_b, r.hal.forced_mv) << "value_b = sensor mV";
+    // value_b: the trip level for a high vacuum, the reading in mV for an impossible reading.
+    EXPECT_EQ(f.value_b, std::string(c.name) == "sensor_high" ? 4900 : 90000);
   }
   if (c.code == FaultCode::pressure_timeout) {
     EXPECT_EQ(f.value_b, std::string(c.name) == "condition_vent" ? 0 : 40000) << "value_b = target";

@@ -95,6 +95,22 @@ TEST(Link, DuplicateIsAnsweredFromTheCacheAndNotExecutedAgain) {
   EXPECT_EQ(st.commands_executed, before + 2) << "the MOVE once and this GET_STATUS";
 }
 
+TEST(Link, ARefusedCommandIsNotCachedAndIsEvaluatedAgain) {
+  Rig r;
+  proto::Move m;
+  m.target_um = 1000;
+  m.speed_um_s = 1000;
+  EXPECT_EQ(nak_of(r.cmd(m, 60)).error, uint8_t(NakCode::not_homed));
+  r.cmd(proto::Home{}, 61);
+  ASSERT_TRUE(r.run_until([&] { return r.dev.state() == proto::State::idle; }, 20000));
+  Frame again = r.cmd(m, 60);  // the same frame as the refused one
+  EXPECT_EQ(again.id, proto::msg_id::ACK);
+  EXPECT_EQ(r.dev.state(), proto::State::busy);
+  // The HOME's ACK was the cached reply until then; now the MOVE's is.
+  Frame dup = r.cmd(m, 60);
+  EXPECT_EQ(dup.payload, again.payload);
+}
+
 TEST(Link, SameSeqWithADifferentCommandIsNew) {
   Rig r;
   EXPECT_EQ(r.cmd(proto::GetConfig{}, 9).id, proto::msg_id::CONFIG);
@@ -398,8 +414,8 @@ TEST(Heartbeat, LossAfterHelloTripsTheFault) {
   r.cmd(proto::Hello{});
   ASSERT_TRUE(r.run_until([&] { return r.dev.state() == proto::State::faulted; }, 5000));
   EXPECT_EQ(r.dev.fault(), proto::FaultCode::heartbeat_lost);
-  EXPECT_GE(r.t_us - t0, 2001000u);
-  EXPECT_LE(r.t_us - t0, 2002000u) << "within one control pass of the timeout";
+  EXPECT_GE(r.t_us - t0, 2002000u) << "more than 2000 ms after the HELLO was read";
+  EXPECT_LE(r.t_us - t0, 2003000u) << "within one control pass of the timeout";
   EXPECT_TRUE(r.safe());
   ASSERT_EQ(r.faults().size(), 1u);
   EXPECT_GE(r.faults()[0].value_a, 2000);

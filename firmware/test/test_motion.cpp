@@ -140,11 +140,13 @@ TEST(MoveExecution, StepRateIsClampedToTheGenerator) {
   EXPECT_GE(shortest, uint64_t(1e9 / kMaxStepRate));
 }
 
-TEST(Units, MicrometresToStepsIsExactFloor) {
+TEST(Units, MicrometresToStepsRoundsToTheNearestStep) {
   EXPECT_EQ(um_to_steps(20000, 400), 8000);
-  EXPECT_EQ(um_to_steps(1, 400), 0);
-  EXPECT_EQ(um_to_steps(3, 400), 1);
+  EXPECT_EQ(um_to_steps(1, 400), 0);   // 0.4
+  EXPECT_EQ(um_to_steps(2, 400), 1);   // 0.8
+  EXPECT_EQ(um_to_steps(5, 100), 1);   // 0.5: half up
   EXPECT_EQ(um_to_steps(500000, 10000), 5000000);
   EXPECT_EQ(um_to_steps(499999, 10000), 4999990);
   EXPECT_EQ(um_to_steps(-2500, 400), -1000);
+  EXPECT_EQ(um_to_steps(-2, 400), -1);
 }

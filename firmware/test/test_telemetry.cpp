@@ -26,7 +26,7 @@ std::vector<proto::Samples> batches(const Rig& r) {
 }  // namespace
 
 TEST(Telemetry, ScheduleIsDriftFree) {
-  Telemetry t;
+  Telemetry t{};
   t.configure(300, 0);  // 3333.33 us
   int n = 0;
   for (uint32_t us = 0; us < 1000000; us += 100)
@@ -37,7 +37,7 @@ TEST(Telemetry, ScheduleIsDriftFree) {
 }
 
 TEST(Telemetry, BatchIsReadyWhenFullOrAfter20ms) {
-  Telemetry t;
+  Telemetry t{};
   proto::Samples m;
   t.push(sample_at(0));
   EXPECT_FALSE(t.ready(19999, m));
@@ -52,7 +52,7 @@ TEST(Telemetry, BatchIsReadyWhenFullOrAfter20ms) {
 }
 
 TEST(Telemetry, FullRingDropsNewSamplesAndSplitsBatchesAtTheGap) {
-  Telemetry t;
+  Telemetry t{};
   for (uint32_t i = 0; i < Telemetry::kRing + 3; ++i) t.push(sample_at(i));
   EXPECT_EQ(t.dropped(), 3u);
   EXPECT_EQ(t.counter(), uint32_t(Telemetry::kRing + 3));

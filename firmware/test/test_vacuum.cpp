@@ -19,7 +19,7 @@ TEST(VacuumSensor, MpxTransferFunction) {
 }
 
 TEST(Regulator, HysteresisBandAroundTheTarget) {
-  VacuumRegulator reg;
+  VacuumRegulator reg{};
   reg.set_target(40000);
   const uint16_t tol = 1000;
   ValveOutputs o = reg.update(39000, tol);

@@ -9,7 +9,7 @@
 
 namespace {
 jamrig::avr::UnoHal g_hal;
-jamrig::core::Device g_device(g_hal);
+jamrig::core::Device g_device;  // zero-initialised (.bss); begin() sets it up
 }  // namespace
 
 // A call through an unset virtual slot cannot happen; should it, let the watchdog reset the board.
@@ -23,7 +23,7 @@ extern "C" void __cxa_pure_virtual() {
 int main() {
   g_hal.init();
   sei();
-  g_device.begin(jamrig::avr::micros(), jamrig::avr::reset_flags());
+  g_device.begin(g_hal, jamrig::avr::micros(), jamrig::avr::reset_flags());
   wdt_enable(WDTO_120MS);
   for (;;) {
     jamrig::avr::adc_poll();

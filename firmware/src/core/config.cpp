@@ -38,7 +38,7 @@ int32_t um_to_steps(int32_t um, uint16_t steps_per_mm) {
   bool neg = um < 0;
   uint32_t u = neg ? uint32_t(-(um + 1)) + 1u : uint32_t(um);
   uint32_t whole = (u / 1000u) * steps_per_mm;
-  uint32_t part = ((u % 1000u) * steps_per_mm) / 1000u;
+  uint32_t part = ((u % 1000u) * steps_per_mm + 500u) / 1000u;  // rounded, half up
   int32_t s = int32_t(whole + part);
   return neg ? -s : s;
 }

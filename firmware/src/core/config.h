@@ -34,7 +34,8 @@ bool config_valid(const proto::DeviceConfig& c);
 // RUN_CYCLE rules: schema limits, vacuum targets <= INFO maximum, contact depth within travel.
 bool cycle_valid(const proto::CycleParams& p, const proto::DeviceConfig& c);
 
-// Micrometres to whole steps (floor), exact for the schema's ranges without 64-bit arithmetic.
+// Micrometres to the nearest whole step (halves away from zero), exact for the schema's ranges
+// without 64-bit arithmetic.
 int32_t um_to_steps(int32_t um, uint16_t steps_per_mm);
 
 // A rate in um/s (or um/s^2) to steps/s (or steps/s^2).

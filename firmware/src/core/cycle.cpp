@@ -50,7 +50,7 @@ void Cycle::enter(Device& d, proto::Phase ph, uint32_t now_us) {
       }
       break;
     case proto::Phase::lift: {
-      int32_t pos = d.hal_.step_position();
+      int32_t pos = d.hal_->step_position();
       int32_t target = pos - um_to_steps(int32_t(p_.lift_travel_um), d.cfg_.steps_per_mm);
       if (target < 0) target = 0;
       peak_counts_ = d.load_.counts();
@@ -125,7 +125,7 @@ OpResult Cycle::poll(Device& d, uint32_t now_us, FaultInfo& fault) {
         }
         d.start_move(target, p_.down_speed_um_s);
         step_ = Step::hold;
-      } else if (!d.motion_.active(d.hal_)) {
+      } else if (!d.motion_.active(*d.hal_)) {
         enter(d, proto::Phase::jam, now_us);
       }
       break;
@@ -148,10 +148,14 @@ OpResult Cycle::poll(Device& d, uint32_t now_us, FaultInfo& fault) {
     case proto::Phase::lift:
       if (d.fresh_load_ && d.load_.counts() > peak_counts_) {
         peak_counts_ = d.load_.counts();
-        peak_pos_ = d.hal_.step_position();
+        peak_pos_ = d.hal_->step_position();
       }
-      if (!d.motion_.active(d.hal_)) {
+      if (step_ == Step::run && !d.motion_.active(*d.hal_)) {
+        // Lifted: vent, and leave the phase once the bag is below the tolerance (bounded).
         d.set_vacuum_target(0);
+        wait_.start(now_us, d.cfg_.pressure_timeout_ms);
+        step_ = Step::vent;
+      } else if (step_ == Step::vent && wait_pressure(d, now_us, true, fault, failed)) {
         return OpResult::done;
       }
       break;

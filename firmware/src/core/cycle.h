@@ -28,13 +28,13 @@ class Cycle {
   bool wait_pressure(Device& d, uint32_t now_us, bool vent, FaultInfo& fault, bool& failed);
 
   proto::CycleParams p_;  // set by start()
-  proto::Phase phase_ = proto::Phase::idle;
-  Step step_ = Step::run;
-  uint8_t left_ = 0;
+  proto::Phase phase_;
+  Step step_;
+  uint8_t left_;
   Deadline wait_;
-  uint32_t step_start_us_ = 0;
-  int32_t peak_counts_ = 0;
-  int32_t peak_pos_ = 0;
+  uint32_t step_start_us_;
+  int32_t peak_counts_;
+  int32_t peak_pos_;
 };
 
 }  // namespace core

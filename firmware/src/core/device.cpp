@@ -22,7 +22,8 @@ bool needs_idle(uint8_t id) {
 
 }  // namespace
 
-void Device::begin(uint32_t now_us, uint8_t reset_flags) {
+void Device::begin(Hal& hal, uint32_t now_us, uint8_t reset_flags) {
+  hal_ = &hal;
   now_us_ = now_us;
   last_poll_us_ = now_us;
   last_cmd_us_ = now_us;
@@ -36,16 +37,16 @@ void Device::begin(uint32_t now_us, uint8_t reset_flags) {
 
 void Device::apply_config() {
   load_.configure(cfg_.load_counts_per_n, cfg_.load_rated_n);
-  hal_.set_hx711_fast(cfg_.hx711_rate_hz == 80);
+  hal_->set_hx711_fast(cfg_.hx711_rate_hz == 80);
   telemetry_.configure(cfg_.sample_rate_hz, now_us_);
 }
 
 void Device::enter_safe() {
-  motion_.stop(hal_);
-  hal_.set_pump(false);
-  hal_.set_valve(false);
-  hal_.set_vent(true);
-  hal_.set_motor_enable(false);
+  motion_.stop(*hal_);
+  hal_->set_pump(false);
+  hal_->set_valve(false);
+  hal_->set_vent(true);
+  hal_->set_motor_enable(false);
   motor_on_ = false;
   out_ = ValveOutputs{false, false, true};
   regulator_.set_target(0);
@@ -98,7 +99,7 @@ uint8_t Device::flags() const {
   if (out_.valve) f |= proto::flag::valve_open;
   if (out_.vent) f |= proto::flag::vent_open;
   if (motor_on_) f |= proto::flag::motor_enabled;
-  if (hal_.step_busy()) f |= proto::flag::moving;
+  if (hal_->step_busy()) f |= proto::flag::moving;
   if (homed_) f |= proto::flag::homed;
   if (load_.tared()) f |= proto::flag::tared;
   return f;
@@ -109,10 +110,11 @@ void Device::set_vacuum_target(uint32_t pa) {
 }
 
 void Device::start_home() {
-  hal_.set_motor_enable(true);
+  if (!limit_) homed_ = false;  // the position is unknown until the switch closes
+  hal_->set_motor_enable(true);
   motor_on_ = true;
   uint32_t max_steps = uint32_t(um_to_steps(int32_t(cfg_.travel_um + kHomingExtraUm), cfg_.steps_per_mm));
-  homing_.start(hal_, motion_, max_steps, um_rate_to_steps(cfg_.home_speed_um_s, cfg_.steps_per_mm),
+  homing_.start(*hal_, motion_, max_steps, um_rate_to_steps(cfg_.home_speed_um_s, cfg_.steps_per_mm),
                 um_rate_to_steps(cfg_.accel_um_s2, cfg_.steps_per_mm));
 }
 
@@ -121,9 +123,9 @@ void Device::start_tare() {
 }
 
 void Device::start_move(int32_t target_steps, uint32_t speed_um_s) {
-  hal_.set_motor_enable(true);
+  hal_->set_motor_enable(true);
   motor_on_ = true;
-  motion_.start(hal_, target_steps, um_rate_to_steps(speed_um_s, cfg_.steps_per_mm),
+  motion_.start(*hal_, target_steps, um_rate_to_steps(speed_um_s, cfg_.steps_per_mm),
                 um_rate_to_steps(cfg_.accel_um_s2, cfg_.steps_per_mm));
 }
 
@@ -131,7 +133,7 @@ OpResult Device::poll_op(Op op, FaultInfo& f) {
   switch (op) {
     case Op::home: {
       int32_t moved = 0;
-      OpResult r = homing_.poll(hal_, motion_, limit_, moved);
+      OpResult r = homing_.poll(*hal_, motion_, limit_, moved);
       if (r == OpResult::done) homed_ = true;
       if (r == OpResult::failed) {
         f.code = proto::FaultCode::homing_failed;
@@ -151,7 +153,7 @@ OpResult Device::poll_op(Op op, FaultInfo& f) {
       return r;
     }
     case Op::move:
-      return motion_.active(hal_) ? OpResult::running : OpResult::done;
+      return motion_.active(*hal_) ? OpResult::running : OpResult::done;
     case Op::none:
       break;
   }
@@ -165,14 +167,14 @@ void Device::ack() {
   ++executed_;
   proto::Ack a;
   a.command_id = cmd_id_;
-  link_.reply(hal_, a);
+  link_.reply(*hal_, a);
 }
 
 void Device::nak(proto::NakCode e) {
   proto::Nak n;
   n.command_id = cmd_id_;
   n.error = uint8_t(e);
-  link_.reply(hal_, n);
+  link_.refuse(*hal_, n);
 }
 
 // Unpacks one command (bad_length when the payload does not fit), gates it, runs its handler.
@@ -234,7 +236,7 @@ void Device::handle(const proto::Hello&) {
   i.travel_um = cfg_.travel_um;
   i.max_sample_rate_hz = kMaxSampleRateHz;
   i.samples_per_frame = kSamplesPerFrame;
-  link_.reply(hal_, i);
+  link_.reply(*hal_, i);
   // The reset cause, once, when the last reset was not a plain power-on or reset button.
   if (!reset_reported_ && (reset_flags_ & (reset_cause::watchdog | reset_cause::brown_out))) {
     reset_reported_ = true;
@@ -255,7 +257,7 @@ void Device::handle(const proto::GetConfig&) {
   ++executed_;
   proto::Config c;
   c.config = cfg_;
-  link_.reply(hal_, c);
+  link_.reply(*hal_, c);
 }
 
 void Device::handle(const proto::SetConfig& m) {
@@ -286,7 +288,7 @@ void Device::handle(const proto::Move& m) {
   if (!homed_) return nak(proto::NakCode::not_homed);
   ack();
   start_move(um_to_steps(m.target_um, cfg_.steps_per_mm), m.speed_um_s);
-  if (motion_.active(hal_)) {
+  if (motion_.active(*hal_)) {
     state_ = proto::State::busy;
     op_ = Op::move;
   }
@@ -305,9 +307,9 @@ void Device::handle(const proto::Vent&) {
   set_vacuum_target(0);
   vacuum_waiting_ = false;
   out_ = ValveOutputs{false, false, true};
-  hal_.set_pump(false);
-  hal_.set_valve(false);
-  hal_.set_vent(true);
+  hal_->set_pump(false);
+  hal_->set_valve(false);
+  hal_->set_vent(true);
 }
 
 void Device::handle(const proto::RunCycle& m) {
@@ -337,14 +339,14 @@ void Device::handle(const proto::GetStatus&) {
   s.phase = uint8_t(phase());
   s.fault = uint8_t(fault_);
   s.flags = flags();
-  s.position_steps = hal_.step_position();
+  s.position_steps = hal_->step_position();
   s.vacuum_pa = vacuum_pa_;
   s.load_counts = load_.counts();
   s.uptime_ms = uptime_ms_;
   s.commands_executed = executed_;
   s.samples_dropped = telemetry_.dropped();
   s.frames_bad = link_.frames_bad();
-  link_.reply(hal_, s);
+  link_.reply(*hal_, s);
 }
 
 void Device::handle(const proto::ClearFault&) {
@@ -363,7 +365,7 @@ void Device::handle(const proto::ClearFault&) {
 void Device::take_sample() {
   proto::Sample s;
   s.t_us = now_us_;
-  s.position_steps = hal_.step_position();
+  s.position_steps = hal_->step_position();
   s.vacuum_pa = vacuum_pa_;
   s.load_counts = load_.counts();
   s.phase = uint8_t(phase());
@@ -377,8 +379,8 @@ void Device::send_samples() {
   // Header + counters + samples + CRC, plus COBS overhead and the delimiter.
   uint16_t wire = uint16_t(proto::kHeaderBytes + 8 + proto::Sample::kSize * msg.samples_count +
                            proto::kCrcBytes + 2);
-  if (!link_.stream_room(hal_, wire)) return;
-  link_.stream(hal_, msg);
+  if (!link_.stream_room(*hal_, wire)) return;
+  link_.stream(*hal_, msg);
   telemetry_.pop(msg.samples_count);
 }
 
@@ -391,10 +393,10 @@ void Device::poll(uint32_t now_us) {
   uptime_rem_us_ %= 1000u;
 
   // Inputs. The switch is read before the step generator's state (see faults.cpp).
-  vacuum_mv_ = hal_.vacuum_mv();
+  vacuum_mv_ = hal_->vacuum_mv();
   vacuum_pa_ = vacuum_pa_from_mv(vacuum_mv_);
-  fresh_load_ = load_.poll(hal_, now_us);
-  limit_ = hal_.limit_top();
+  fresh_load_ = load_.poll(*hal_, now_us);
+  limit_ = hal_->limit_top();
 
   // Faults first: a fault reaches the safe state in this pass, before anything else runs.
   FaultInfo f{proto::FaultCode::none, 0, 0};
@@ -406,17 +408,16 @@ void Device::poll(uint32_t now_us) {
     in.vacuum_mv = vacuum_mv_;
     in.sensor_out_of_range = vacuum_sensor_out_of_range(vacuum_mv_);
     in.limit_top = limit_;
-    in.estop = hal_.estop();
-    in.moving = hal_.step_busy();
+    in.estop = hal_->estop();
+    in.moving = hal_->step_busy();
     in.homing = homing;
-    in.position = hal_.step_position();
-    in.limit_zone = int32_t(cfg_.steps_per_mm / 2u);
+    in.position = hal_->step_position();
+    in.limit_zone = int32_t(cfg_.steps_per_mm);  // 1 mm
     in.travel_steps = um_to_steps(int32_t(cfg_.travel_um), cfg_.steps_per_mm);
     in.heartbeat_armed = hb_armed_;
     in.ms_since_command = uint32_t(now_us - last_cmd_us_) / 1000u;
-    in.overloaded = load_.overloaded();
+    in.overloaded = fresh_load_ && load_.overloaded();  // judged on each new conversion
     in.load_counts = load_.counts();
-    in.load_watched = state_ == proto::State::cycle && cycle_.phase() >= proto::Phase::condition;
     in.ms_since_conversion = load_.ms_since_conversion(now_us);
     if (check_faults(in, cfg_, f)) raise_fault(f);
   }
@@ -424,7 +425,7 @@ void Device::poll(uint32_t now_us) {
   // Commands (a bounded number of frames per pass).
   for (uint8_t i = 0; i < 4; ++i) {
     Command c;
-    Link::Rx r = link_.poll(hal_, c);
+    Link::Rx r = link_.poll(*hal_, c);
     if (r == Link::Rx::none) break;
     last_cmd_us_ = now_us;
     if (r == Link::Rx::command) dispatch(c);
@@ -455,13 +456,13 @@ void Device::poll(uint32_t now_us) {
 
   // Outputs.
   if (state_ != proto::State::faulted) out_ = regulator_.update(vacuum_pa_, cfg_.pressure_tolerance_pa);
-  hal_.set_pump(out_.pump);
-  hal_.set_valve(out_.valve);
-  hal_.set_vent(out_.vent);
-  motion_.update(hal_);
+  hal_->set_pump(out_.pump);
+  hal_->set_valve(out_.valve);
+  hal_->set_vent(out_.vent);
+  motion_.update(*hal_);
 
   // Transmit (replies, events, then a ready SAMPLES batch), then this pass's sample.
-  link_.flush(hal_);
+  link_.flush(*hal_);
   send_samples();
   if (telemetry_.due(now_us)) take_sample();
 }

@@ -16,12 +16,13 @@
 namespace jamrig {
 namespace core {
 
+// Every member starts at zero: give a Device static storage (the firmware's global, in .bss) or
+// value-initialise it (`Device d{};`), then call begin(). No constructor stores the zeros, which
+// saves the Uno some 750 bytes of flash.
 class Device {
  public:
-  explicit Device(Hal& hal) : hal_(hal) {}
-
   // Power-up: the safe state, default configuration; reset_flags are reset_cause bits.
-  void begin(uint32_t now_us, uint8_t reset_flags);
+  void begin(Hal& hal, uint32_t now_us, uint8_t reset_flags);
   // One control pass: inputs, commands, operations, faults, outputs, telemetry, transmit.
   void poll(uint32_t now_us);
 
@@ -79,7 +80,7 @@ class Device {
   void take_sample();
   void send_samples();
 
-  Hal& hal_;
+  Hal* hal_;
   Link link_;
   Telemetry telemetry_;
   Motion motion_;
@@ -89,27 +90,27 @@ class Device {
   Deadline vacuum_wait_;
   Cycle cycle_;
   proto::DeviceConfig cfg_;  // set by begin()
-  proto::State state_ = proto::State::idle;
-  proto::FaultCode fault_ = proto::FaultCode::none;
-  Op op_ = Op::none;
-  uint8_t cmd_id_ = 0;
-  uint8_t reset_flags_ = 0;
-  bool reset_reported_ = false;
-  bool homed_ = false;
-  bool motor_on_ = false;
-  bool hb_armed_ = false;
-  bool vacuum_waiting_ = false;
-  bool fresh_load_ = false;
-  bool limit_ = false;
-  uint16_t vacuum_mv_ = 0;
-  int32_t vacuum_pa_ = 0;
-  ValveOutputs out_{false, false, true};
-  uint32_t now_us_ = 0;
-  uint32_t last_cmd_us_ = 0;
-  uint32_t uptime_ms_ = 0;
-  uint32_t uptime_rem_us_ = 0;
-  uint32_t last_poll_us_ = 0;
-  uint32_t executed_ = 0;
+  proto::State state_;
+  proto::FaultCode fault_;
+  Op op_;
+  uint8_t cmd_id_;
+  uint8_t reset_flags_;
+  bool reset_reported_;
+  bool homed_;
+  bool motor_on_;
+  bool hb_armed_;
+  bool vacuum_waiting_;
+  bool fresh_load_;
+  bool limit_;
+  uint16_t vacuum_mv_;
+  int32_t vacuum_pa_;
+  ValveOutputs out_;
+  uint32_t now_us_;
+  uint32_t last_cmd_us_;
+  uint32_t uptime_ms_;
+  uint32_t uptime_rem_us_;
+  uint32_t last_poll_us_;
+  uint32_t executed_;
 };
 
 }  // namespace core

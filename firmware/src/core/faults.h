@@ -23,13 +23,12 @@ struct FaultInputs {
   bool moving;           // step generator running
   bool homing;           // homing may close the switch
   int32_t position;      // steps
-  int32_t limit_zone;    // steps around home where the closed switch is expected
+  int32_t limit_zone;    // steps below home where the closed switch is expected (1 mm)
   int32_t travel_steps;
   bool heartbeat_armed;
   uint32_t ms_since_command;
   bool overloaded;
   int32_t load_counts;
-  bool load_watched;     // a cycle relies on the load cell now
   uint32_t ms_since_conversion;
 };
 

@@ -17,7 +17,7 @@ class Homing {
   OpResult poll(Hal& hal, Motion& motion, bool limit_closed, int32_t& steps_moved);
 
  private:
-  int32_t start_pos_ = 0;
+  int32_t start_pos_;
 };
 
 }  // namespace core

@@ -13,9 +13,9 @@ bool Link::known_id(uint8_t id) {
 }
 
 Link::Rx Link::poll(Hal& hal, Command& cmd) {
-  if (reply_pending_) {
+  if (pending_ != nullptr) {
     flush(hal);
-    if (reply_pending_) return Rx::none;
+    if (pending_ != nullptr) return Rx::none;
   }
   for (;;) {
     int16_t b = hal.rx_byte();
@@ -35,14 +35,14 @@ Link::Rx Link::poll(Hal& hal, Command& cmd) {
     // The CRC trails the payload in the receiver's buffer (little-endian).
     uint16_t crc = uint16_t(f.payload[f.payload_len] | (uint16_t(f.payload[f.payload_len + 1]) << 8));
     if (cache_valid_ && f.seq == key_seq_ && f.msg_id == key_id_ && crc == key_crc_) {
-      reply_pending_ = true;
+      pending_ = cache_;
+      pending_len_ = cache_len_;
       flush(hal);
       return Rx::duplicate;
     }
-    key_seq_ = f.seq;
-    key_id_ = f.msg_id;
-    key_crc_ = crc;
-    cache_valid_ = false;
+    cmd_seq_ = f.seq;
+    cmd_id_ = f.msg_id;
+    cmd_crc_ = crc;
     cmd.frame = f;
     cmd.crc = crc;
     return Rx::command;
@@ -50,10 +50,10 @@ Link::Rx Link::poll(Hal& hal, Command& cmd) {
 }
 
 void Link::flush(Hal& hal) {
-  if (reply_pending_) {
-    if (hal.tx_free() < cache_len_) return;
-    hal.tx_write(cache_, cache_len_);
-    reply_pending_ = false;
+  if (pending_ != nullptr) {
+    if (hal.tx_free() < pending_len_) return;
+    hal.tx_write(pending_, pending_len_);
+    pending_ = nullptr;
   }
   while (fifo_len_ > 0) {
     uint8_t n = fifo_[0];
@@ -66,7 +66,7 @@ void Link::flush(Hal& hal) {
 }
 
 bool Link::stream_room(Hal& hal, uint16_t wire_bytes) const {
-  return !reply_pending_ && fifo_len_ == 0 && hal.tx_free() >= wire_bytes;
+  return pending_ == nullptr && fifo_len_ == 0 && hal.tx_free() >= wire_bytes;
 }
 
 void Link::queue_event(const uint8_t* wire, uint8_t n) {

@@ -28,17 +28,31 @@ class Link {
   // still waits for room in the transmit queue.
   Rx poll(Hal& hal, Command& cmd);
 
-  // Answers the command last returned by poll(): encodes into the reply cache and sends it.
   // The largest reply (CONFIG) framed: header, payload, CRC, COBS overhead and delimiter.
-  static constexpr uint8_t kReplyMax = uint8_t(proto::kHeaderBytes + proto::Config::kFixedSize + proto::kCrcBytes + 2);
+  static constexpr uint8_t kReplyMax =
+      uint8_t(proto::kHeaderBytes + proto::Config::kFixedSize + proto::kCrcBytes + 2);
 
+  // Answers the command last returned by poll() after executing it: encodes the reply into the
+  // cache (with the command's key, so a retransmission gets it again) and sends it.
   template <class M>
   void reply(Hal& hal, const M& msg) {
     static_assert(proto::kHeaderBytes + M::kFixedSize + proto::kCrcBytes + 2 <= kReplyMax,
                   "reply larger than the reply cache");
-    cache_len_ = uint8_t(proto::encode_message(msg, key_seq_, cache_));
+    cache_len_ = uint8_t(proto::encode_message(msg, cmd_seq_, cache_));
     cache_valid_ = true;
-    reply_pending_ = true;
+    key_seq_ = cmd_seq_;
+    key_id_ = cmd_id_;
+    key_crc_ = cmd_crc_;
+    pending_ = cache_;
+    pending_len_ = cache_len_;
+    flush(hal);
+  }
+
+  // Refuses the command last returned by poll(): a NAK is not cached (the command was not
+  // executed, so a retransmission is evaluated again) and the previous cache stays.
+  void refuse(Hal& hal, const proto::Nak& msg) {
+    pending_len_ = uint8_t(proto::encode_message(msg, cmd_seq_, nak_));
+    pending_ = nak_;
     flush(hal);
   }
 
@@ -74,19 +88,25 @@ class Link {
   void queue_event(const uint8_t* wire, uint8_t n);
 
   proto::FrameReceiver rx_;
+  static constexpr uint8_t kNakMax = uint8_t(proto::kHeaderBytes + proto::Nak::kFixedSize + proto::kCrcBytes + 2);
   uint8_t cache_[kReplyMax];
+  uint8_t nak_[kNakMax];
+  const uint8_t* pending_;  // a reply waiting for room in the transmit queue
+  uint8_t pending_len_;
+  uint8_t cmd_seq_;
+  uint8_t cmd_id_;
+  uint16_t cmd_crc_;
   uint8_t fifo_[JAMRIG_EVENT_FIFO];
-  uint8_t fifo_len_ = 0;
-  uint8_t cache_len_ = 0;
-  bool cache_valid_ = false;
-  bool reply_pending_ = false;
-  uint8_t key_seq_ = 0;
-  uint8_t key_id_ = 0;
-  uint16_t key_crc_ = 0;
-  uint8_t event_seq_ = 0;
-  uint8_t stream_seq_ = 0;
-  uint16_t frames_bad_ = 0;
-  uint32_t events_dropped_ = 0;
+  uint8_t fifo_len_;
+  uint8_t cache_len_;
+  bool cache_valid_;
+  uint8_t key_seq_;
+  uint8_t key_id_;
+  uint16_t key_crc_;
+  uint8_t event_seq_;
+  uint8_t stream_seq_;
+  uint16_t frames_bad_;
+  uint32_t events_dropped_;
 };
 
 }  // namespace core

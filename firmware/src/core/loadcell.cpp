@@ -17,8 +17,8 @@ bool LoadCell::poll(Hal& hal, uint32_t now_us) {
 void LoadCell::configure(int32_t counts_per_n, uint16_t rated_n) {
   sign_ = counts_per_n < 0 ? -1 : 1;
   uint32_t cpn = counts_per_n < 0 ? uint32_t(-(counts_per_n + 1)) + 1u : uint32_t(counts_per_n);
-  // An uncalibrated cell (0 counts/N) has no meaningful force limit.
-  if (cpn == 0 || cpn > 0x7FFFFFFFu / rated_n) limit_ = 0x7FFFFFFFu;
+  // 0 counts/N: any load is beyond the rating (as |counts| / 0 > rated).
+  if (cpn != 0 && cpn > 0x7FFFFFFFu / rated_n) limit_ = 0x7FFFFFFFu;
   else limit_ = cpn * rated_n;
 }
 
@@ -40,14 +40,16 @@ OpResult LoadCell::tare_poll(uint32_t now_us, bool fresh, uint32_t& waited_ms) {
     tare_sum_ += raw_;
     tare_wait_us_ = now_us;
     if (++tare_n_ >= kTareConversions) {
-      offset_ = tare_sum_ / int32_t(kTareConversions);
+      // The mean rounded to the nearest count (halves up): floor((sum + 4) / 8).
+      static_assert(kTareConversions == 8, "the shift below divides by 8");
+      offset_ = (tare_sum_ + 4) >> 3;
       tared_ = true;
       return OpResult::done;
     }
     return OpResult::running;
   }
   waited_ms = uint32_t(now_us - tare_wait_us_) / 1000u;
-  return waited_ms >= kTareTimeoutMs ? OpResult::failed : OpResult::running;
+  return waited_ms > kTareTimeoutMs ? OpResult::failed : OpResult::running;
 }
 
 }  // namespace core

@@ -29,16 +29,16 @@ class LoadCell {
   OpResult tare_poll(uint32_t now_us, bool fresh, uint32_t& waited_ms);
 
  private:
-  int32_t raw_ = 0;
-  int32_t offset_ = 0;
-  int32_t sign_ = 1;
-  uint32_t limit_ = 0x7FFFFFFFu;
-  uint32_t last_conv_us_ = 0;
-  bool have_ = false;
-  bool tared_ = false;
-  uint8_t tare_n_ = 0;
-  int32_t tare_sum_ = 0;
-  uint32_t tare_wait_us_ = 0;
+  int32_t raw_;
+  int32_t offset_;
+  int32_t sign_;
+  uint32_t limit_;
+  uint32_t last_conv_us_;
+  bool have_;
+  bool tared_;
+  uint8_t tare_n_;
+  int32_t tare_sum_;
+  uint32_t tare_wait_us_;
 };
 
 }  // namespace core

@@ -34,12 +34,12 @@ class Motion {
   int32_t target() const { return target_; }
 
  private:
-  bool active_ = false;
-  bool down_ = false;
-  int32_t target_ = 0;
-  uint32_t steps_ = 0;
-  float v_max_ = 0;
-  float accel_ = 1;
+  bool active_;
+  bool down_;
+  int32_t target_;
+  uint32_t steps_;
+  float v_max_;
+  float accel_;
 };
 
 // Step interval in nanoseconds for a rate in steps/s.

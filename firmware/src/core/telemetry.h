@@ -33,13 +33,13 @@ class Telemetry {
  private:
   proto::Sample ring_[kRing];
   uint32_t numbers_[kRing];
-  uint8_t head_ = 0;
-  uint8_t count_ = 0;
-  uint32_t counter_ = 0;
-  uint32_t dropped_ = 0;
-  uint16_t rate_ = 0;
-  uint32_t next_us_ = 0;
-  uint32_t frac_ = 0;
+  uint8_t head_;
+  uint8_t count_;
+  uint32_t counter_;
+  uint32_t dropped_;
+  uint16_t rate_;
+  uint32_t next_us_;
+  uint32_t frac_;
 };
 
 }  // namespace core

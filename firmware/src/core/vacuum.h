@@ -29,8 +29,8 @@ class VacuumRegulator {
   bool within(int32_t vacuum_pa, uint16_t tolerance_pa) const;
 
  private:
-  uint32_t target_ = 0;
-  bool pumping_ = false;
+  uint32_t target_;
+  bool pumping_;
 };
 
 // A wait bounded by a timeout: started at `start_us`, it times out after `limit_ms`.
@@ -44,8 +44,8 @@ class Deadline {
   uint32_t elapsed_ms(uint32_t now_us) const { return uint32_t(now_us - start_us_) / 1000u; }
 
  private:
-  uint32_t start_us_ = 0;
-  uint32_t limit_us_ = 0;
+  uint32_t start_us_;
+  uint32_t limit_us_;
 };
 
 }  // namespace core
