@@ -9,14 +9,17 @@ from pathlib import Path
 
 import pytest
 
-if not os.environ.get("DISPLAY"):  # pytest-xvfb sets DISPLAY when Xvfb is installed
-    os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
-
 from jamrig.gui.window import MainWindow
 
 ROOT = Path(__file__).resolve().parents[2]
 SMOKE = ROOT / "examples" / "smoke.toml"
 SCREENSHOTS = ROOT / "build" / "screenshots"
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """After pytest-xvfb's configure step: without an X display, Qt's offscreen platform."""
+    if not os.environ.get("DISPLAY"):
+        os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 
 
 @pytest.fixture

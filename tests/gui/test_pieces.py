@@ -15,6 +15,7 @@ from jamrig.gui.browser import RecordingBrowser, cycle_segments
 from jamrig.gui.labels import explain_fault, flags_text, is_safe
 from jamrig.gui.plots import CycleForcePlot, HoldingForceChart, TraceBuffer
 from jamrig.gui.synthetic import CALIB, synthetic_rows
+from jamrig.gui.window import MainWindow
 from jamrig.gui.worker import UiQueue
 from jamrig.protocol import messages as m
 from jamrig.recording import CycleData, RecordingWriter, RunMeta
@@ -136,40 +137,24 @@ def test_browser_opens_a_recording_and_shows_each_cycle(qtbot, tmp_path: Path) -
     timer.stop()
 
 
-def test_entry_point_arguments_and_window(qtbot, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_entry_point_arguments_and_window(qtbot, tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
     a = parse_args(["c.toml", "--backend", "serial", "--port", "/dev/ttyACM0", "--out", "x.h5"])
     assert (a.campaign, a.backend, a.port, a.out) == ("c.toml", "serial", "/dev/ttyACM0", "x.h5")
     assert main(["--backend", "hil-nonexistent"]) == 2
-    seen: dict = {}
     out = tmp_path / "o.h5"
-
-    def inspect_and_quit() -> None:
-        wins = [w for w in QtWidgets.QApplication.topLevelWidgets() if w.windowTitle().startswith("jamrig")]
-        win = wins[-1]
-        seen["visible"] = win.isVisible()
-        seen["backend"] = win.connection.backend_name
-        seen["port"] = win.connection.port_name
-        seen["out"] = win.campaign_panel.out.text()
-        seen["campaign"] = win.campaign is not None and win.campaign.name
-        win.close()
-        QtWidgets.QApplication.instance().quit()
-
-    from jamrig.gui.window import MainWindow
-
-    ready = []
-    orig = MainWindow._campaign_checked
-
-    def checked(self, result):  # type: ignore[no-untyped-def]
-        orig(self, result)
-        ready.append(1)
-        QtCore.QTimer.singleShot(0, inspect_and_quit)
-
-    MainWindow._campaign_checked = checked  # type: ignore[method-assign]
     smoke = Path(__file__).resolve().parents[2] / "examples" / "smoke.toml"
-    try:
-        rc = main([str(smoke), "--backend", "serial", "--port", "/dev/ttyUSB9", "--out", str(out)])
-    finally:
-        MainWindow._campaign_checked = orig  # type: ignore[method-assign]
-    assert rc == 0 and ready
+    seen: dict = {}
+
+    def exec_until_validated(app: QtWidgets.QApplication) -> int:
+        """Stands in for the event loop (quitting the shared QApplication would end every later test)."""
+        win = next(w for w in QtWidgets.QApplication.topLevelWidgets() if isinstance(w, MainWindow))
+        qtbot.addWidget(win)
+        qtbot.waitUntil(lambda: win.campaign is not None, timeout=10_000)
+        seen.update(visible=win.isVisible(), backend=win.connection.backend_name, port=win.connection.port_name,
+                    out=win.campaign_panel.out.text(), campaign=win.campaign.name)
+        return 0
+
+    monkeypatch.setattr(QtWidgets.QApplication, "exec", exec_until_validated)
+    assert main([str(smoke), "--backend", "serial", "--port", "/dev/ttyUSB9", "--out", str(out)]) == 0
     assert seen == {"visible": True, "backend": "serial", "port": "/dev/ttyUSB9", "out": str(out),
                     "campaign": "smoke"}

@@ -239,6 +239,8 @@ class StatusPanel(QtWidgets.QGroupBox):
         for label, w in (("run", self.state), ("setpoint", self.setpoint), ("repeat", self.repeat),
                          ("phase", self.phase), ("cycles", self.cycles), ("time", self.time), ("rig", self.rig)):
             form.addRow(label, w)
+        for w in (self.setpoint, self.repeat, self.phase):  # what the operator glances at: larger
+            w.setStyleSheet("font-size: 13pt; font-weight: bold;")
         self.repeats = 0
 
     def set_state(self, text: str, color: str = "#000") -> None:
