@@ -1,0 +1,443 @@
+"""LIGGGHTS input decks of the paper's gripper model, generated from a campaign and a scale.
+
+Two decks per insertion seed and setpoint: `settle_deck` (insert + settle, cube into the bed,
+write a restart) once per seed, then `pressure_deck` (read the restart, apply the membrane
+pressure with the wallforce regions and the servo top plate, settle, move the cube out while its
+force is printed) once per (setpoint, seed). Geometry (z up, SI units): the container is the box
+|x|, |y| <= L/2 above the bottom plate at z = 0; the bottom has a hole of the cube's edge in which
+the cube (top face flush with z = 0 at the start) moves up into the bed and back out.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from jamrig.campaign.config import Campaign
+from jamrig.dem.bed import BedPlan, plan_bed
+from jamrig.dem.mesh import bottom_triangles, cube_triangles, plate_triangles, stl_text
+from jamrig.dem.scale import (
+    GRAVITY_M_S2,
+    PAPER_CONTAINER_FRICTION,
+    PAPER_CUBE_EDGE_M,
+    PAPER_DENSITY_KG_M3,
+    PAPER_POISSON,
+    PAPER_RESTITUTION,
+    DemScale,
+)
+from jamrig.dem.timestep import TimestepCheck, check_timestep
+
+WALLFORCE_THICKNESS_BEADS = 1.5  # one diameter collapses at 80 kPa; 1.5 holds
+INSERT_PACKING = 0.22  # volume fraction of the insertion region (insert/pack placed only 92 % of 1000 beads at 0.30)
+PRESSURE_RAMP_FRACTION = 1.0 / 3.0  # of the pressure-settle phase
+SERVO_KP = 0.5  # servo plate PID gain (LIGGGHTS scales it by the relative force error and vel_max)
+SERVO_SPEED_M_S = 2.0  # vel_max; must stay below skin / (2 dt)
+HARD_PARTICLES_ABOVE_PA = 1e9  # LIGGGHTS refuses E above this without `hard_particles yes`
+FIRST_PRIME_SEED = 10007  # LIGGGHTS insertion seeds must be primes above 10000
+
+# Recorded phase numbers (the rig's six phases; 3, the conditioning pulses, has no DEM counterpart).
+PHASE_INSERT, PHASE_SETTLE, PHASE_CUBE_IN, PHASE_PRESSURE, PHASE_CUBE_OUT = 1, 2, 4, 5, 6
+
+Vec = tuple[float, float, float]
+
+
+def insertion_seed(index: int) -> int:
+    """The index-th (0-based) prime above 10000: LIGGGHTS' insertion seeds must be such primes."""
+    found, n = -1, FIRST_PRIME_SEED - 2
+    while found < index:
+        n += 2
+        if all(n % p for p in range(3, math.isqrt(n) + 1, 2)):
+            found += 1
+    return n
+
+
+@dataclass(frozen=True)
+class WallForceRegion:
+    """A block region whose beads are each pushed along `direction` with pressure x area / beads in it."""
+
+    name: str
+    lo_m: Vec
+    hi_m: Vec
+    direction: Vec  # unit vector, toward the container centre (or out of the cube's cavity)
+    area: str  # deck expression for the membrane area in m² (a number or a deck variable)
+
+    def deck_lines(self, pressure_var: str = "P") -> list[str]:
+        """Region, bead count, per-bead force (division by zero guarded arithmetically) and addforce."""
+        n = f"n_{self.name}"
+        f = f"f_{self.name}"
+        lo, hi = self.lo_m, self.hi_m
+        lines = [
+            f"region {self.name} block {lo[0]:.9g} {hi[0]:.9g} {lo[1]:.9g} {hi[1]:.9g} {lo[2]:.9g} {hi[2]:.9g} "
+            "units box",
+            f"variable {n} equal count(all,{self.name})",
+            f"variable {f} equal v_{pressure_var}*({self.area})/(v_{n}+(v_{n}==0))",
+        ]
+        comps = []
+        for axis, c in zip("xyz", self.direction, strict=True):
+            if c == 0.0:
+                comps.append("0")
+            else:
+                lines.append(f"variable {f}{axis} equal {c:g}*v_{f}")
+                comps.append(f"v_{f}{axis}")
+        lines.append(f"fix {self.name} all addforce {' '.join(comps)} region {self.name}")
+        return lines
+
+
+@dataclass(frozen=True)
+class PhaseSteps:
+    """Time steps of each phase."""
+
+    insert: int
+    settle: int
+    cube_in: int
+    hold: int
+    pressure: int
+    cube_out: int
+
+    @property
+    def settle_run(self) -> int:
+        return self.insert + self.settle + self.cube_in + self.hold
+
+    @property
+    def pressure_run(self) -> int:
+        return self.pressure + self.cube_out
+
+
+@dataclass(frozen=True)
+class DemModel:
+    """Every number of the DEM set-up for one campaign and scale."""
+
+    scale: str
+    bed: BedPlan
+    youngs_modulus_pa: float
+    poisson: float
+    restitution: float
+    friction_grain: float
+    friction_wall: float
+    cube_edge_m: float
+    insert_depth_m: float
+    out_travel_m: float
+    timestep_s: float
+    skin_m: float
+    insert_speed_m_s: float
+    insert_height_m: float
+    steps: PhaseSteps
+    print_every_steps: int
+    setpoints_kpa: tuple[float, ...]
+    n_seeds: int
+    timestep_check: TimestepCheck
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def radius_m(self) -> float:
+        return self.bed.radius_m
+
+    @property
+    def diameter_m(self) -> float:
+        return 2.0 * self.bed.radius_m
+
+    @property
+    def container_edge_m(self) -> float:
+        return self.bed.container_edge_m
+
+    @property
+    def cube_in_speed_m_s(self) -> float:
+        return self.insert_depth_m / (self.steps.cube_in * self.timestep_s)
+
+    @property
+    def cube_out_speed_m_s(self) -> float:
+        return self.out_travel_m / (self.steps.cube_out * self.timestep_s)
+
+    @property
+    def wall_thickness_m(self) -> float:
+        return WALLFORCE_THICKNESS_BEADS * self.diameter_m
+
+    @property
+    def domain_lo_m(self) -> Vec:
+        a = self.container_edge_m / 2.0 + self.diameter_m
+        return (-a, -a, -(self.cube_edge_m + self.out_travel_m - self.insert_depth_m + self.diameter_m))
+
+    @property
+    def domain_hi_m(self) -> Vec:
+        a = self.container_edge_m / 2.0 + self.diameter_m
+        return (a, a, self.insert_height_m + 2.0 * self.diameter_m)
+
+    @property
+    def particle_steps(self) -> int:
+        """Particle time steps of the whole campaign (settle once per seed, one pressure run per cycle)."""
+        runs = self.n_seeds * self.steps.settle_run + self.n_seeds * len(self.setpoints_kpa) * self.steps.pressure_run
+        return self.bed.n_beads * runs
+
+    def cube_top_z_m(self, step: int) -> float:
+        """Height of the cube's top face above the container bottom at a time step (piecewise linear)."""
+        s = self.steps
+        t0 = s.insert + s.settle
+        if step <= t0:
+            return 0.0
+        if step <= t0 + s.cube_in:
+            return self.insert_depth_m * (step - t0) / s.cube_in
+        t1 = s.settle_run + s.pressure
+        if step <= t1:
+            return self.insert_depth_m
+        return self.insert_depth_m - self.out_travel_m * min(step - t1, s.cube_out) / s.cube_out
+
+    def phase_of_step(self, step: int) -> int:
+        s = self.steps
+        bounds = [(s.insert, PHASE_INSERT), (s.insert + s.settle, PHASE_SETTLE), (s.settle_run, PHASE_CUBE_IN),
+                  (s.settle_run + s.pressure, PHASE_PRESSURE)]
+        for end, ph in bounds:
+            if step <= end:
+                return ph
+        return PHASE_CUBE_OUT
+
+    # ------------------------------------------------------------------ wall forces
+
+    def wallforce_regions(self, bed_top_var: str = "bedtop", bed_height_var: str = "bedh") -> list[WallForceRegion]:
+        """The membrane: four side slabs and the bottom slab, each pushing its beads toward the centre.
+
+        Side membrane area = L x bed height (`bed_height_var`), bottom = L² minus the cube's face (the
+        membrane there presses on the cube, not on beads). Slabs are 1.5 diameters thick and overlap at
+        the edges, where the forces add up as in the paper.
+        """
+        a, t = self.container_edge_m / 2.0, self.wall_thickness_m
+        top = f"${{{bed_top_var}}}"
+        side_area = f"{self.container_edge_m:.9g}*v_{bed_height_var}"
+        bottom_area = f"{self.container_edge_m**2 - self.cube_edge_m**2:.9g}"
+        regions = [
+            WallForceRegion("wf_xlo", (-a, -a, 0.0), (-a + t, a, math.nan), (1.0, 0.0, 0.0), side_area),
+            WallForceRegion("wf_xhi", (a - t, -a, 0.0), (a, a, math.nan), (-1.0, 0.0, 0.0), side_area),
+            WallForceRegion("wf_ylo", (-a, -a, 0.0), (a, -a + t, math.nan), (0.0, 1.0, 0.0), side_area),
+            WallForceRegion("wf_yhi", (-a, a - t, 0.0), (a, a, math.nan), (0.0, -1.0, 0.0), side_area),
+            WallForceRegion("wf_bot", (-a, -a, 0.0), (a, a, t), (0.0, 0.0, 1.0), bottom_area),
+        ]
+        return [_with_top(r, top) for r in regions]
+
+    def cavity_region(self) -> WallForceRegion:
+        """Phase 6: beads entering the space the cube leaves are pushed back up (membrane over the cavity)."""
+        h = self.cube_edge_m / 2.0
+        return WallForceRegion("wf_cav", (-h, -h, 0.0), (h, h, self.insert_depth_m), (0.0, 0.0, 1.0),
+                               f"{self.cube_edge_m**2:.9g}")
+
+
+@dataclass(frozen=True)
+class _TopRegion(WallForceRegion):
+    """A WallForceRegion whose z top is a deck expression (the measured bed top)."""
+
+    top_expr: str = ""
+
+    def deck_lines(self, pressure_var: str = "P") -> list[str]:
+        lines = super().deck_lines(pressure_var)
+        lines[0] = lines[0].replace(" nan units box", f" {self.top_expr} units box")
+        return lines
+
+
+def _with_top(r: WallForceRegion, top: str) -> WallForceRegion:
+    if not math.isnan(r.hi_m[2]):
+        return r
+    return _TopRegion(r.name, r.lo_m, r.hi_m, r.direction, r.area, top_expr=top)
+
+
+def build_model(campaign: Campaign, scale: DemScale, seeds: int | None = None,
+                insert_depth_m: float | None = None) -> DemModel:
+    """The DEM model of a campaign at a scale; checks the bed and the time step (raises when unstable)."""
+    rig = campaign.rig
+    rig_radius = rig.grain_diameter_mm / 2000.0
+    bed = plan_bed(rig_radius, PAPER_DENSITY_KG_M3, rig.grain_mass_kg, scale.honours, radius_m=scale.radius_m,
+                   n_beads=scale.n_beads, container_edge_m=scale.container_edge_m)
+    cube = rig.cube_edge_mm / 1000.0 if rig.cube_edge_mm else PAPER_CUBE_EDGE_M
+    if cube >= bed.container_edge_m - 4 * bed.radius_m:
+        raise ValueError(f"rig.cube_edge_mm = {rig.cube_edge_mm:g}: the cube must be narrower than the "
+                         f"{bed.container_edge_m:.4f} m container by 2 bead diameters")
+    depth = cube / 2.0 if insert_depth_m is None else insert_depth_m
+    if not 0.0 < depth < bed.bed_height_m:
+        raise ValueError(f"insert depth {depth:g} m: must be between 0 and the bed height {bed.bed_height_m:.4f} m")
+    d = 2.0 * bed.radius_m
+    out_travel = depth + scale.out_extra_beads * d
+    inner = bed.container_edge_m - 2.0 * bed.radius_m
+    insert_height = bed.n_beads * 4.0 / 3.0 * math.pi * bed.radius_m**3 / (INSERT_PACKING * inner**2)
+    fall_m = max(insert_height - bed.bed_height_m, 0.0) + bed.radius_m
+    v0 = scale.insert_speed_m_s
+    fall_speed = math.sqrt(v0**2 + 2.0 * GRAVITY_M_S2 * (insert_height + d))
+    fall_s = (math.sqrt(v0**2 + 2.0 * GRAVITY_M_S2 * fall_m) - v0) / GRAVITY_M_S2
+    dt = scale.timestep_s
+
+    def n(seconds: float) -> int:
+        return max(1, round(seconds / dt))
+
+    steps = PhaseSteps(insert=n(fall_s), settle=n(scale.insert_settle_s), cube_in=n(scale.cube_in_s),
+                       hold=n(scale.hold_s), pressure=n(scale.pressure_settle_s), cube_out=n(scale.cube_out_s))
+    speeds = [fall_speed, depth / (steps.cube_in * dt), out_travel / (steps.cube_out * dt), SERVO_SPEED_M_S]
+    check = check_timestep(dt, bed.radius_m, PAPER_DENSITY_KG_M3, scale.youngs_modulus_pa, PAPER_POISSON,
+                           max(speeds))
+    notes = [*bed.report(), check.describe()]
+    if scale.youngs_modulus_pa != 6.40e10:
+        notes.append(f"Young's modulus {scale.youngs_modulus_pa:.3g} Pa instead of the paper's 6.4e10 Pa "
+                     "(softer beads allow a larger time step)")
+    return DemModel(
+        scale=scale.name, bed=bed, youngs_modulus_pa=scale.youngs_modulus_pa, poisson=PAPER_POISSON,
+        restitution=PAPER_RESTITUTION, friction_grain=rig.friction_mu, friction_wall=PAPER_CONTAINER_FRICTION,
+        cube_edge_m=cube, insert_depth_m=depth, out_travel_m=out_travel, timestep_s=dt, skin_m=scale.skin_m,
+        insert_speed_m_s=v0, insert_height_m=insert_height, steps=steps, print_every_steps=scale.print_every_steps,
+        setpoints_kpa=tuple(campaign.pressures.setpoints_kpa),
+        n_seeds=scale.default_seeds if seeds is None else seeds, timestep_check=check, notes=notes,
+    )
+
+
+# ---------------------------------------------------------------------- deck text
+
+MESH_FILES = ("bottom.stl", "cube.stl", "plate.stl")
+HISTORY_COLUMNS = ("step", "phase", "cube_fx_n", "cube_fy_n", "cube_fz_n", "plate_fz_n", "pressure_pa",
+                   "kinetic_j", "atoms")
+
+
+def mesh_texts(model: DemModel) -> dict[str, str]:
+    """STL text of each mesh file the decks read."""
+    return {
+        "bottom.stl": stl_text("bottom", bottom_triangles(model.container_edge_m, model.cube_edge_m)),
+        "cube.stl": stl_text("cube", cube_triangles(model.cube_edge_m)),
+        "plate.stl": stl_text("plate", plate_triangles(model.container_edge_m)),
+    }
+
+
+def _header(model: DemModel, title: str) -> list[str]:
+    lines = [f"# jamrig DEM deck: {title}", f"# scale {model.scale}; " + "; ".join(model.notes),
+             "atom_style granular", "atom_modify map array", "boundary f f f", "newton off",
+             "communicate single vel yes", "units si"]
+    if model.youngs_modulus_pa > HARD_PARTICLES_ABOVE_PA:
+        lines.append("hard_particles yes")
+    lines.append("processors * * 1")
+    return lines
+
+
+def _physics(model: DemModel) -> list[str]:
+    e, nu, cor = model.youngs_modulus_pa, model.poisson, model.restitution
+    mg, mw = model.friction_grain, model.friction_wall
+    a = model.container_edge_m / 2.0
+    return [
+        f"neighbor {model.skin_m:.6g} bin",
+        "neigh_modify delay 0",
+        f"fix m1 all property/global youngsModulus peratomtype {e:.6g} {e:.6g}",
+        f"fix m2 all property/global poissonsRatio peratomtype {nu:g} {nu:g}",
+        f"fix m3 all property/global coefficientRestitution peratomtypepair 2 {cor:g} {cor:g} {cor:g} {cor:g}",
+        f"fix m4 all property/global coefficientFriction peratomtypepair 2 {mg:.6g} {mw:.6g} {mw:.6g} {mw:.6g}",
+        "pair_style gran model hertz tangential history",
+        "pair_coeff * *",
+        f"timestep {model.timestep_s:.6g}",
+        f"fix gravity all gravity {GRAVITY_M_S2:g} vector 0 0 -1",
+        f"fix wall_xlo all wall/gran model hertz tangential history primitive type 2 xplane {-a:.9g}",
+        f"fix wall_xhi all wall/gran model hertz tangential history primitive type 2 xplane {a:.9g}",
+        f"fix wall_ylo all wall/gran model hertz tangential history primitive type 2 yplane {-a:.9g}",
+        f"fix wall_yhi all wall/gran model hertz tangential history primitive type 2 yplane {a:.9g}",
+    ]
+
+
+def thermo_every(model: DemModel) -> int:
+    return max(model.print_every_steps * 10, 1000)
+
+
+def _output(model: DemModel, history: str, plate: bool, first_phase: int, thermo_extra: str = "") -> list[str]:
+    plate_f = "f_plate[3]" if plate else "0"
+    return [
+        f"variable phase equal {first_phase}",
+        "variable step equal step",
+        "variable cfx equal f_cube[1]",
+        "variable cfy equal f_cube[2]",
+        "variable cfz equal f_cube[3]",
+        f"variable pfz equal {plate_f}",
+        "variable kin equal ke",
+        "variable natoms equal atoms",
+        f"thermo_style custom step atoms ke f_cube[3] {thermo_extra}cpu",
+        "thermo_modify lost ignore norm no",
+        f"thermo {thermo_every(model)}",
+        f'fix history all print {model.print_every_steps} "${{step}} ${{phase}} ${{cfx}} ${{cfy}} ${{cfz}} '
+        f'${{pfz}} ${{Pnow}} ${{kin}} ${{natoms}}" file {history} screen no title "# {" ".join(HISTORY_COLUMNS)}"',
+    ]
+
+
+def settle_deck(model: DemModel, seed_index: int, history: str = "history.txt",
+                restart: str = "settled.restart") -> str:
+    """Insert and settle the bed with the seed-th insertion pattern, move the cube in, write a restart."""
+    lo, hi = model.domain_lo_m, model.domain_hi_m
+    r, a = model.radius_m, model.container_edge_m / 2.0
+    s = model.steps
+    seed = insertion_seed(seed_index)
+    lines = _header(model, f"insert, settle, cube in (seed index {seed_index}, insertion seed {seed})")
+    lines += [
+        f"region domain block {lo[0]:.9g} {hi[0]:.9g} {lo[1]:.9g} {hi[1]:.9g} {lo[2]:.9g} {hi[2]:.9g} units box",
+        "create_box 2 domain",
+        *_physics(model),
+        "fix bottom all mesh/surface file bottom.stl type 2",
+        "fix cube all mesh/surface/stress file cube.stl type 2",
+        "fix walls all wall/gran model hertz tangential history mesh n_meshes 2 meshes bottom cube limitForce on",
+        f"region insert block {-a + r:.9g} {a - r:.9g} {-a + r:.9g} {a - r:.9g} 0 {model.insert_height_m:.9g} "
+        "units box",
+        f"fix pts all particletemplate/sphere {insertion_seed(100)} atom_type 1 density constant "
+        f"{model.bed.density_kg_m3:g} radius constant {r:.9g}",
+        f"fix pdd all particledistribution/discrete {insertion_seed(101)} 1 pts 1.0",
+        f"fix ins all insert/pack seed {seed} distributiontemplate pdd vel constant 0 0 {-model.insert_speed_m_s:g} "
+        f"insert_every once overlapcheck yes all_in yes particles_in_region {model.bed.n_beads} region insert",
+        "fix integrate all nve/sphere",
+        f"fix ts all check/timestep/gran {thermo_every(model)} 0.15 0.15",
+        "variable Pnow equal 0",
+        *_output(model, history, plate=False, first_phase=PHASE_INSERT, thermo_extra="f_ts[1] f_ts[2] "),
+        f"run {s.insert}",
+        f"variable phase equal {PHASE_SETTLE}",
+        f"run {s.settle}",
+        f"variable phase equal {PHASE_CUBE_IN}",
+        f"fix cube_in all move/mesh mesh cube linear 0 0 {model.cube_in_speed_m_s:.9g}",
+        f"run {s.cube_in}",
+        "unfix cube_in",
+        f"run {s.hold}",
+        f"write_restart {restart}",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def pressure_deck(model: DemModel, setpoint_kpa: float, history: str = "history.txt",
+                  restart: str = "settled.restart") -> str:
+    """From the settled bed: apply `setpoint_kpa` (ramped), settle, move the cube out while printing its force."""
+    s = model.steps
+    r = model.radius_m
+    p_pa = setpoint_kpa * 1000.0
+    s0, ramp = s.settle_run, max(1, round(s.pressure * PRESSURE_RAMP_FRACTION))
+    lines = _header(model, f"pressure {setpoint_kpa:g} kPa, settle, cube out")
+    lines += [
+        f"read_restart {restart}",
+        *_physics(model),
+        "fix bottom all mesh/surface file bottom.stl type 2",
+        f"fix cube all mesh/surface/stress file cube.stl type 2 move 0 0 {model.insert_depth_m:.9g}",
+    ]
+    pressurised = p_pa > 0.0
+    if pressurised:
+        lines += [
+            "variable bedtop0 equal bound(all,zmax)",
+            f"variable bedtop equal ${{bedtop0}}+{r:.9g}",
+            "variable zcm0 equal xcm(all,z)",
+            "variable bedh equal 2*${zcm0}",
+            f"variable plate_z equal ${{bedtop}}+{0.1 * r:.9g}",
+            f"fix plate all mesh/surface/stress/servo file plate.stl type 2 move 0 0 ${{plate_z}} "
+            f"com 0 0 ${{plate_z}} ctrlPV force axis 0 0 1 target_val {-p_pa * model.container_edge_m**2:.9g} "
+            f"vel_max {SERVO_SPEED_M_S:g} kp {SERVO_KP:g}",
+            "fix walls all wall/gran model hertz tangential history mesh n_meshes 3 meshes bottom cube plate "
+            "limitForce on",
+            f"variable ramp equal (step-{s0})/{ramp}",
+            f"variable P equal {p_pa:.9g}*(v_ramp*(v_ramp<1)+(v_ramp>=1))",
+        ]
+        for region in model.wallforce_regions():
+            lines += region.deck_lines("P")
+    else:  # no vacuum: no membrane forces and no top plate, the bed stays as it settled
+        lines += [
+            "fix walls all wall/gran model hertz tangential history mesh n_meshes 2 meshes bottom cube limitForce on",
+            "variable P equal 0",
+        ]
+    lines += [
+        "variable Pnow equal v_P",
+        "fix integrate all nve/sphere",
+        *_output(model, history, plate=pressurised, first_phase=PHASE_PRESSURE),
+        f"run {s.pressure}",
+        f"variable phase equal {PHASE_CUBE_OUT}",
+        *(model.cavity_region().deck_lines("P") if pressurised else []),
+        f"fix cube_out all move/mesh mesh cube linear 0 0 {-model.cube_out_speed_m_s:.9g}",
+        f"run {s.cube_out}",
+    ]
+    return "\n".join(lines) + "\n"
