@@ -10,6 +10,7 @@ import h5py
 import numpy as np
 import pandas as pd
 
+from jamrig.recording import RecordingError, read_recording
 from jamrig_analysis.peaks import extract_peak
 
 TRACE_COLUMNS: tuple[str, ...] = (
@@ -22,8 +23,6 @@ TRACE_COLUMNS: tuple[str, ...] = (
     "phase",
 )
 SUMMARY_COLUMNS: tuple[str, ...] = ("setpoint_kpa", "repeat", "peak_force_n")
-SCHEMA = "jamrig-recording/1"
-HDF5_DATASETS: tuple[str, ...] = ("t_s", "position_mm", "pressure_kpa", "force_n", "phase")
 CYCLE_COLUMNS: tuple[str, ...] = (
     "setpoint_kpa",
     "repeat",
@@ -227,61 +226,38 @@ def _attr_str(value: object) -> str:
 
 
 def load_hdf5(path: str | Path) -> CampaignData:
-    """Load the complete cycles of a jamrig-recording/1 HDF5 file."""
+    """Load the complete cycles of a jamrig-recording/1 HDF5 file (read with the host's reader)."""
     p = Path(path)
     if p.stat().st_size == 0:
         raise _fail(p, "empty file")
     try:
-        h5 = h5py.File(p, "r")
-    except OSError as exc:
-        raise _fail(p, f"not a readable HDF5 file: {exc}") from exc
-    with h5:
-        schema = _attr_str(h5.attrs.get("schema", ""))
-        if schema != SCHEMA:
-            raise _fail(p, f"root attribute 'schema' is {schema!r}, expected {SCHEMA!r}")
-        meta = {k: _attr_str(v) for k, v in h5.attrs.items() if k in ("ended", "backend", "campaign_name", "created")}
-        if "cycles" not in h5:
-            raise _fail(p, "no '/cycles' group (no cycles recorded)")
-        parts: list[pd.DataFrame] = []
-        order_map: dict[tuple[float, int], int] = {}
-        for name in sorted(h5["cycles"].keys()):
-            g = h5["cycles"][name]
-            if _attr_str(g.attrs.get("status", "")) != "complete":
-                continue
-            sp = float(g.attrs["setpoint_kpa"])
-            rep = int(g.attrs["repeat"])
-            if rep < 1:
-                raise _fail(p, f"/cycles/{name}: attribute 'repeat' = {rep} is not 1-based")
-            missing = [d for d in HDF5_DATASETS if d not in g]
-            if missing:
-                raise _fail(p, f"/cycles/{name}: missing dataset(s) {missing}")
-            cols = {d: np.asarray(g[d][()]) for d in HDF5_DATASETS}
-            phase = cols["phase"].astype(np.int64)
-            keep = phase != 0
-            for d in ("t_s", "position_mm", "pressure_kpa", "force_n"):
-                v = cols[d][keep].astype(np.float64)
-                if not np.all(np.isfinite(v)):
-                    row = int(np.flatnonzero(~np.isfinite(v))[0])
-                    raise _fail(p, f"/cycles/{name}/{d}: sample {row}: non-finite value {v[row]!r}")
-                cols[d] = v
-            ph = phase[keep]
-            if np.any((ph < 1) | (ph > 6)):
-                row = int(np.flatnonzero((ph < 1) | (ph > 6))[0])
-                raise _fail(p, f"/cycles/{name}/phase: sample {row}: value {ph[row]} is outside the phases 1-6")
-            if not (ph == 6).any():
-                raise _fail(p, f"/cycles/{name}: complete cycle without phase-6 (lift) samples")
-            df = pd.DataFrame({d: cols[d] for d in ("t_s", "position_mm", "pressure_kpa", "force_n")})
-            df.insert(0, "repeat", rep)
-            df.insert(0, "setpoint_kpa", sp)
-            df["phase"] = ph.astype(np.uint8)
-            key = (sp, rep)
-            if key in order_map:
-                parts = [x for x in parts if not (x["setpoint_kpa"].iloc[0] == sp and x["repeat"].iloc[0] == rep)]
-            order_map[key] = int(g.attrs.get("index", len(order_map) + 1))
-            parts.append(df)
-    if not parts:
+        rec = read_recording(p)
+    except RecordingError as exc:
+        raise InputError(str(exc)) from None
+    order_map: dict[tuple[float, int], int] = {}
+    for i, c in enumerate(rec.cycles):
+        if c.status != "complete":
+            continue
+        name = f"/cycles/{i + 1:04d}"
+        if c.repeat < 1:
+            raise _fail(p, f"{name}: attribute 'repeat' = {c.repeat} is not 1-based")
+        for d in ("t_s", "position_mm", "pressure_kpa", "force_n"):
+            v = c.traces[d]
+            if not np.all(np.isfinite(v)):
+                row = int(np.flatnonzero(~np.isfinite(v))[0])
+                raise _fail(p, f"{name}/{d}: sample {row}: non-finite value {v[row]!r}")
+        ph = c.traces["phase"].astype(np.int64)
+        if np.any((ph < 1) | (ph > 6)):
+            row = int(np.flatnonzero((ph < 1) | (ph > 6))[0])
+            raise _fail(p, f"{name}/phase: sample {row}: value {ph[row]} is outside the phases 1-6")
+        if not (ph == 6).any():
+            raise _fail(p, f"{name}: complete cycle without phase-6 (lift) samples")
+        order_map[(float(c.setpoint_kpa), int(c.repeat))] = i + 1
+    if not order_map:
         raise _fail(p, "no cycle with status 'complete'")
-    traces = pd.concat(parts, ignore_index=True)[list(TRACE_COLUMNS)]
+    traces = rec.trace_frame()
+    traces["phase"] = traces["phase"].astype(np.uint8)
+    meta = {k: _attr_str(rec.attrs[k]) for k in ("ended", "backend", "campaign_name", "created") if k in rec.attrs}
     cycles = cycles_from_traces(traces, order_map)
     return CampaignData(source=str(p), kind="hdf5", cycles=cycles, traces=traces, meta=meta)
 

@@ -16,6 +16,9 @@ TRACE_CSV_COLUMNS = ["setpoint_kpa", "repeat", "t_s", "position_mm", "pressure_k
 SUMMARY_CSV_COLUMNS = ["setpoint_kpa", "repeat", "peak_force_n"]
 
 
+PHYSICAL_COLUMNS = ("t_s", "position_mm", "pressure_kpa", "force_n", "phase")
+
+
 class RecordingError(ValueError):
     """The file is missing, unreadable or not a jamrig recording."""
 
@@ -85,19 +88,40 @@ def read_recording(path: str | Path, traces: bool = True) -> Recording:
             raise RecordingError(f"{p}: schema attribute is {schema!r}, expected {SCHEMA!r}")
         attrs = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in f.attrs.items()}
         cycles = []
+        if "cycles" not in f:
+            raise RecordingError(f"{p}: no /cycles group")
         for name in sorted(f["cycles"]):
-            g = f["cycles"][name]
-            a = g.attrs
-            data = {col: g[col][()] for col in TRACE_COLUMNS if traces and col in g}
-            cycles.append(CycleData(
-                plan_index=int(a["plan_index"]), setpoint_kpa=float(a["setpoint_kpa"]), repeat=int(a["repeat"]),
-                status=str(a["status"]), started=str(a["started"]), fault=str(a.get("fault", "none")),
-                peak_force_n=float(a["peak_force_n"]), peak_position_mm=float(a["peak_position_mm"]),
-                release_displacement_mm=float(a["release_displacement_mm"]),
-                firmware_peak_force_n=float(a.get("firmware_peak_force_n", np.nan)),
-                samples_lost=int(a.get("samples_lost", 0)), traces=data,
-                events=_lines(_text(g["events"])) if "events" in g else [],
-            ))
-        link = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in f["link"].attrs.items()}
+            try:
+                cycles.append(_read_cycle(f["cycles"][name], traces))
+            except (KeyError, ValueError) as exc:
+                raise RecordingError(f"{p}: /cycles/{name}: {exc}") from None
+        link = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in f["link"].attrs.items()} \
+            if "link" in f else {}
         run_events = _lines(_text(f["run_events"])) if "run_events" in f else []
     return Recording(p, attrs, cycles, link, run_events)
+
+
+def _read_cycle(g: h5py.Group, traces: bool) -> CycleData:
+    a = g.attrs
+    missing = [k for k in ("setpoint_kpa", "repeat", "status") if k not in a]
+    if missing:
+        raise KeyError(f"missing attribute(s) {missing}")
+    data: dict[str, np.ndarray] = {}
+    if traces:
+        absent = [c for c in PHYSICAL_COLUMNS if c not in g]
+        if absent:
+            raise KeyError(f"missing dataset(s) {absent}")
+        n = len(g["t_s"])
+        # raw device columns are optional (files from other tools): zero-filled when absent
+        data = {col: g[col][()] if col in g else np.zeros(n, dtype=TRACE_COLUMNS[col][0]) for col in TRACE_COLUMNS}
+    nan = float("nan")
+    return CycleData(
+        plan_index=int(a.get("plan_index", a.get("index", 0))),
+        setpoint_kpa=float(a["setpoint_kpa"]), repeat=int(a["repeat"]),
+        status=str(a["status"]), started=str(a.get("started", "")), fault=str(a.get("fault", "none")),
+        peak_force_n=float(a.get("peak_force_n", nan)), peak_position_mm=float(a.get("peak_position_mm", nan)),
+        release_displacement_mm=float(a.get("release_displacement_mm", nan)),
+        firmware_peak_force_n=float(a.get("firmware_peak_force_n", nan)),
+        samples_lost=int(a.get("samples_lost", 0)), traces=data,
+        events=_lines(_text(g["events"])) if "events" in g else [],
+    )
