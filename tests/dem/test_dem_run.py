@@ -1,0 +1,75 @@
+"""A real ci-scale LIGGGHTS campaign: holding force rises with vacuum beyond the seed scatter; it is a recording."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from jamrig.dem import run_dem
+from jamrig.recording import read_recording
+from jamrig_analysis.io import load
+from jamrig_analysis.reconcile import reconcile
+
+CAMPAIGN = """\
+name = "dem ci two setpoints"
+[rig]
+grain_type = "glass, matte"
+grain_diameter_mm = 2.5
+roughness_rms_um = 0.458
+[pressures]
+setpoints_kpa = [10.0, 60.0]
+repeats = 3
+"""
+SEEDS = 3
+
+
+@pytest.fixture(scope="module")
+def dem_recording(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, float]:
+    tmp = tmp_path_factory.mktemp("dem")
+    campaign = tmp / "campaign.toml"
+    campaign.write_text(CAMPAIGN)
+    t0 = time.monotonic()
+    out = run_dem(campaign, tmp / "dem.h5", scale="ci", np=1, seeds=SEEDS, progress=False)
+    return out, time.monotonic() - t0
+
+
+def test_holding_force_rises_with_vacuum_beyond_seed_scatter(dem_recording: tuple[Path, float]) -> None:
+    path, wall_s = dem_recording
+    rec = read_recording(path)
+    assert rec.ended == "complete" and rec.attrs["backend"] == "dem" and rec.attrs["device_kind"] == "simulated"
+    done = rec.complete()
+    assert len(done) == 2 * SEEDS == len(rec.plan)
+    peaks = {sp: np.array([c.peak_force_n for c in done if c.setpoint_kpa == sp]) for sp in (10.0, 60.0)}
+    assert sorted(c.repeat for c in done if c.setpoint_kpa == 10.0) == [1, 2, 3]
+    lo, hi = peaks[10.0], peaks[60.0]
+    scatter = lo.std(ddof=1) + hi.std(ddof=1)
+    print(f"\nci-scale DEM, {2 * SEEDS} cycles in {wall_s:.1f} s: 10 kPa {np.round(lo, 2)} N, "
+          f"60 kPa {np.round(hi, 2)} N, mean difference {hi.mean() - lo.mean():.2f} N, scatter {scatter:.2f} N")
+    assert np.all(lo > 0.0)
+    assert hi.mean() - lo.mean() > scatter
+    assert hi.min() > lo.max()
+
+
+def test_dem_recording_passes_the_rig_recording_checks(dem_recording: tuple[Path, float], tmp_path: Path) -> None:
+    path, _ = dem_recording
+    rec = read_recording(path)
+    data = load(path)  # the analysis loader's format checks (phases 1-6, phase-6 samples, finite traces)
+    assert data.kind == "hdf5" and data.meta["backend"] == "dem" and len(data.cycles) == 2 * SEEDS
+    by_key = {(c.setpoint_kpa, c.repeat): c.peak_force_n for c in rec.complete()}
+    for row in data.cycles.itertuples():
+        assert row.peak_force_n == pytest.approx(by_key[(row.setpoint_kpa, row.repeat)])
+    assert rec.summary_frame().shape == (2 * SEEDS, 3) and set(rec.trace_frame()["phase"]) == {1, 2, 4, 5, 6}
+    with h5py.File(path, "r") as f:  # provenance: decks, logs and histories of every LIGGGHTS run
+        assert "insert/pack" in f["dem/settle/01/deck"][()].decode()
+        assert "Loop time of" in f["dem/settle/01/log"][()].decode()
+        g = f["cycles/0001"]
+        assert "addforce" in g["dem_deck"][()].decode() and "Loop time of" in g["dem_log"][()].decode()
+        assert g["dem_history"][()].decode().startswith("# step phase")
+        assert f["dem"].attrs["particle_steps_per_s"] > 0 and "honours the container" in f["dem/notes"][()].decode()
+        assert f["cycles/0001/t_s"].attrs["unit"] == "s"
+    report = reconcile(path, path, tmp_path / "reconcile")  # `jamrig reconcile --sim dem.h5 --real ...`
+    assert report is not None and any((tmp_path / "reconcile").iterdir())
