@@ -149,3 +149,27 @@ def test_device_fault_shows_its_meaning_and_can_be_cleared(qtbot, window: MainWi
     qtbot.waitUntil(lambda: b.level == "info", timeout=10_000)
     assert "Fault cleared" in b.text.text()
     assert window.rig_state is not None and window.rig_state.state == "idle"
+
+
+def test_pause_after_cycle_then_resume_completes_the_campaign(qtbot, window: MainWindow, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    out = tmp_path / "paused.h5"
+    _load(qtbot, window, SMOKE)
+    window.set_out(out)
+    gate = RowGate(window, lambda rows, st: st["cycle"] == 1 and st["phase"] == 4)
+    qtbot.mouseClick(window.campaign_panel.start, QtCore.Qt.MouseButton.LeftButton)
+    qtbot.waitUntil(gate.reached.is_set, timeout=RUN_TIMEOUT_MS)
+    qtbot.mouseClick(window.campaign_panel.pause, QtCore.Qt.MouseButton.LeftButton)
+    assert "pausing" in window.status.state.text()
+    gate.release.set()
+    with qtbot.waitSignal(window.run_ended, timeout=RUN_TIMEOUT_MS) as sig:
+        pass
+    assert sig.args == ["stopped"]
+    assert [c.status for c in read_recording(out, traces=False).cycles] == ["complete"]  # the cycle ran to its end
+    cp = window.campaign_panel
+    assert cp.resume.isEnabled()
+    with qtbot.waitSignal(window.run_ended, timeout=RUN_TIMEOUT_MS) as sig:
+        qtbot.mouseClick(cp.resume, QtCore.Qt.MouseButton.LeftButton)
+    assert sig.args == ["complete"]
+    rec = read_recording(out, traces=False)
+    assert rec.ended == "complete" and len(rec.complete()) == 4
+    assert [(e.setpoint_kpa, len(e.peaks_n)) for e in window.chart.entries()] == [(20.0, 2), (40.0, 2)]

@@ -85,7 +85,7 @@ def measure_redraw_rate(seconds: float) -> dict:
         "seconds": round(elapsed, 3),
         "sample_rate_hz": SAMPLE_RATE_HZ,
         "samples_streamed": fed[0],
-        "samples_shown": len(win.buffer),
+        "samples_buffered": len(win.buffer),
         "redraws": frames,
         "redraw_hz": round(frames / elapsed, 2),
         "target_hz": round(1000 / win.pump.timer.interval(), 2),
