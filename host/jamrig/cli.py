@@ -252,6 +252,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from jamrig.backends import BackendError
     from jamrig.campaign import CampaignError
     from jamrig.link import LinkError
     from jamrig.recording import RecordingError
@@ -262,6 +263,6 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"jamrig {args.command}: interrupted", file=sys.stderr)
         return 130
-    except (CampaignError, RecordingError, LinkError, FileExistsError, ValueError, OSError) as exc:
+    except (BackendError, CampaignError, RecordingError, LinkError, FileExistsError, ValueError, OSError) as exc:
         print(f"jamrig {args.command}: {exc}", file=sys.stderr)
         return 1

@@ -1,0 +1,56 @@
+"""The command line: help, status against the simulated rig, and clear errors for bad input."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from jamrig.cli import main
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_python_dash_m_and_help() -> None:
+    r = subprocess.run([sys.executable, "-m", "jamrig", "--help"], capture_output=True, text=True, check=True)
+    for command in ("run", "status", "ports", "export", "analyze", "reconcile", "demo", "bench", "firmware"):
+        assert command in r.stdout
+
+
+def test_status_talks_to_the_simulated_rig(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["status", "--backend", "sim"]) == 0
+    out = capsys.readouterr().out
+    assert "device: simulated, firmware 0.1.0, protocol 1" in out
+    assert "max vacuum 85 kPa" in out and "state: idle" in out
+
+
+@pytest.mark.parametrize(
+    ("args", "rc", "needle"),
+    [
+        (["run", "examples/smoke.toml", "--out", "{tmp}/x.h5", "--backend", "serial"], 1, "needs --port PORT"),
+        (["run", "{tmp}/missing.toml", "--out", "{tmp}/x.h5"], 2, "cannot read"),
+        (["run", "{tmp}/bad.toml", "--out", "{tmp}/x.h5"], 2, "setpoints_kpa[0] = 99: out of range"),
+        (["run", "examples/smoke.toml"], 2, "give CAMPAIGN.toml and --out"),
+        (["export", "{tmp}/missing.h5", "--csv", "{tmp}/a.csv"], 1, "no such file"),
+        (["analyze", "{tmp}/bad.toml", "--out", "{tmp}/a"], 1, "wrong columns"),
+        (["run", "--resume", "{tmp}/bad.toml"], 1, "not an HDF5 file"),
+    ],
+)
+def test_bad_input_gets_a_clear_error_and_nothing_moves(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                        args: list[str], rc: int, needle: str) -> None:
+    (tmp_path / "bad.toml").write_text('name = "b"\n[pressures]\nsetpoints_kpa = [99]\n')
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    argv = [str(ROOT / a) if a.startswith("examples/") else a for a in argv]
+    assert main(argv) == rc
+    assert needle in capsys.readouterr().err
+    assert not (tmp_path / "x.h5").exists()
+
+
+def test_run_refuses_to_overwrite_a_recording(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "x.h5"
+    out.write_bytes(b"precious")
+    assert main(["run", str(ROOT / "examples/smoke.toml"), "--out", str(out)]) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert out.read_bytes() == b"precious"
