@@ -283,7 +283,7 @@ class CycleForcePlot(pg.PlotWidget):
         if len(y):
             i = int(np.argmax(y))
             self.peak.setData([x[i]], [y[i]])
-            self.peak_text.setText(f"peak {y[i]:.2f} N")
+            self.peak_text.setText(f"max {y[i]:.2f} N")
             self.peak_text.setPos(float(x[i]), float(y[i]))
         else:
             self.peak.setData([], [])
