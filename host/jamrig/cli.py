@@ -163,6 +163,12 @@ def _cmd_demo(a: argparse.Namespace) -> int:
     return demo(Path(a.out))
 
 
+def _cmd_gui(a: argparse.Namespace, rest: list[str]) -> int:
+    from jamrig.gui.app import main as gui_main
+
+    return gui_main(rest)
+
+
 def _cmd_bench(a: argparse.Namespace) -> int:
     from jamrig.bench.run import run_all
 
@@ -238,6 +244,10 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default="build/demo")
     d.set_defaults(func=_cmd_demo)
 
+    g = sub.add_parser("gui", help="live view: operate the rig and watch the campaign (Qt window)",
+                       add_help=False)
+    g.set_defaults(func=_cmd_gui, passthrough=True)
+
     b = sub.add_parser("bench", help="run the benchmarks into OUT/bench.json and OUT/bench.md")
     b.add_argument("--out", default="build")
     b.add_argument("--only", nargs="*", help="benchmark groups to run (default: all)")
@@ -257,8 +267,12 @@ def main(argv: list[str] | None = None) -> int:
     from jamrig.link import LinkError
     from jamrig.recording import RecordingError
 
-    args = build_parser().parse_args(argv)
+    args, rest = build_parser().parse_known_args(argv)
     try:
+        if getattr(args, "passthrough", False):
+            return int(args.func(args, rest))
+        if rest:
+            build_parser().parse_args(argv)  # reports the unknown arguments and exits 2
         return int(args.func(args))
     except KeyboardInterrupt:
         print(f"jamrig {args.command}: interrupted", file=sys.stderr)

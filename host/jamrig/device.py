@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import threading
 import time
 from dataclasses import dataclass
@@ -150,6 +151,13 @@ class Device:
         if self._hb_thread is not None:
             self._hb_thread.join(timeout=2.0)
             self._hb_thread = None
+
+    def disarm_watchdog(self) -> None:
+        """Before disconnecting from an idle device: heartbeat timeout 0, so it does not latch
+        heartbeat_lost once we are gone (the next run's configuration arms it again)."""
+        st = self.status()
+        if st.state == m.State.IDLE:
+            self.set_config(dataclasses.replace(self.get_config(), heartbeat_timeout_ms=0))
 
     def safe_state(self) -> None:
         """Best effort: ABORT (motor stop, valve closed, vent open); never raises."""

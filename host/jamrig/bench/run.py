@@ -16,6 +16,7 @@ GROUPS = {
     "jamrig.bench.host_speed": "host link decode rate, CPU at line rate, HDF5 write rate",
     "jamrig.bench.sim_speed": "simulated rig speed on the smoke campaign",
     "jamrig.bench.analysis_speed": "peak extraction, reconcile, reconcile-bench",
+    "jamrig.bench.gui_speed": "live view redraw rate at the maximum sample rate",
 }
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
 import json
 from dataclasses import asdict, dataclass
@@ -242,6 +243,8 @@ class Session:
             self.device.stop_heartbeat()
             if self.link.alive:
                 self.device.safe_state()
+                with contextlib.suppress(LinkError):
+                    self.device.disarm_watchdog()
         finally:
             self.link.close()
             self.backend.close()

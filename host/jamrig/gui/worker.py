@@ -234,16 +234,6 @@ class CampaignWorker:
         self.uiq.post(self.sink.run_progress, snap)
 
 
-def _disarm_watchdog(dev: Device) -> None:
-    """HELLO arms the heartbeat watchdog; an idle rig we disconnect from must not latch heartbeat_lost.
-
-    Every run configures the watchdog again (Session.configure).
-    """
-    st = dev.status()
-    if st.state == m.State.IDLE:
-        dev.set_config(dataclasses.replace(dev.get_config(), heartbeat_timeout_ms=0))
-
-
 def probe_device(backend: str, port: str | None, campaign: Campaign | None) -> tuple[DeviceInfo, RigState]:
     """Handshake and STATUS (nothing moves): what is connected and in which state."""
     be = open_backend(backend, campaign, port=port)
@@ -252,7 +242,7 @@ def probe_device(backend: str, port: str | None, campaign: Campaign | None) -> t
             dev = Device(link)
             info = dev.hello()
             state = RigState.from_status(dev.status())
-            _disarm_watchdog(dev)
+            dev.disarm_watchdog()
             return info, state
     finally:
         be.close()
@@ -267,7 +257,7 @@ def clear_device_fault(backend: str, port: str | None, campaign: Campaign | None
             dev.hello()
             dev.clear_fault()
             dev.vent()
-            _disarm_watchdog(dev)
+            dev.disarm_watchdog()
             return RigState.from_status(dev.status())
     finally:
         be.close()
