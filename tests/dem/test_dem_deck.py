@@ -230,3 +230,22 @@ def test_liggghts_command_line() -> None:
     two = liggghts_command("in.liggghts", 2)
     assert two[0].endswith("mpirun") and two[1:4] == ["--allow-run-as-root", "-np", "2"]
     assert two[4:] == one
+
+
+def test_run_dem_refuses_before_running_anything(tmp_path: Path) -> None:
+    from jamrig.dem import run_dem
+
+    campaign = tmp_path / "c.toml"
+    campaign.write_text('name = "c"\n')
+    existing = tmp_path / "old.h5"
+    existing.write_bytes(b"keep")
+    with pytest.raises(FileExistsError, match=r"old\.h5 exists"):
+        run_dem(campaign, existing, progress=False)
+    assert existing.read_bytes() == b"keep"
+    with pytest.raises(ValueError, match="unknown, choose one of ci, paper"):
+        run_dem(campaign, tmp_path / "a.h5", scale="huge", progress=False)
+    with pytest.raises(ValueError, match="--np 0"):
+        run_dem(campaign, tmp_path / "a.h5", np=0, progress=False)
+    with pytest.raises(ValueError, match="--seeds 0"):
+        run_dem(campaign, tmp_path / "a.h5", seeds=0, progress=False)
+    assert not (tmp_path / "a.h5").exists()

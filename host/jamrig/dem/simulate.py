@@ -6,6 +6,7 @@ import shutil
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,12 +33,13 @@ RESTART = "settled.restart"
 
 @dataclass
 class _Progress:
-    """tqdm bar over all time steps of the campaign (disabled when progress is off)."""
+    """tqdm bar over all time steps of the campaign on a terminal; one line per finished run otherwise."""
 
     bar: tqdm
+    lines: bool  # print a line per finished run (progress wanted, no terminal for the bar)
     done_steps: int = 0
 
-    def step_cb(self, first_step: int) -> object:
+    def step_cb(self, first_step: int) -> Callable[[int], None]:
         def cb(step: int) -> None:
             if step > first_step:
                 self.bar.n = self.done_steps + step - first_step
@@ -48,6 +50,8 @@ class _Progress:
         self.done_steps += steps
         self.bar.n = self.done_steps
         self.bar.set_postfix_str(label)
+        if self.lines:
+            print(f"dem: {label}", file=sys.stderr, flush=True)
 
 
 def _write_inputs(workdir: Path, model: DemModel, deck: str) -> None:
@@ -86,10 +90,12 @@ def run_dem(campaign_path: str | Path, out: str | Path, scale: str = "ci", np: i
     plan = [{"index": i + 1, "setpoint_kpa": sp, "repeat": k + 1}
             for i, (k, sp) in enumerate((k, sp) for k in range(model.n_seeds) for sp in model.setpoints_kpa)]
     total = model.n_seeds * model.steps.settle_run + len(plan) * model.steps.pressure_run
-    bar = tqdm(total=total, unit="step", unit_scale=True, dynamic_ncols=True, file=sys.stderr, disable=not progress,
+    on_tty = sys.stderr.isatty()
+    bar = tqdm(total=total, unit="step", unit_scale=True, dynamic_ncols=True, file=sys.stderr,
+               disable=not (progress and on_tty),
                desc=f"dem {model.scale}", bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}<{remaining}] "
                "{postfix}")
-    prog = _Progress(bar)
+    prog = _Progress(bar, lines=progress and not on_tty)
     if progress:
         for line in model.notes:
             print(f"dem: {line}", file=sys.stderr)
