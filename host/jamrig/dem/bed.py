@@ -54,14 +54,15 @@ class BedPlan:
             + ("consistent" if self.consistent else
                f"inconsistent by a factor {self.beads_from_rig_mass / max(self.beads_in_paper_container, 1):.2f}"),
         ]
+        expected = f"expected bed height {self.bed_height_m:.4f} m at packing fraction {PACKING_FRACTION:g}"
         if self.honours == "mass":
             lines.append(f"honours the mass and the bead size: {self.n_beads} beads ({self.mass_kg:.3f} kg) in a "
                          f"{self.container_edge_m:.4f} m container (not the paper's {PAPER_CONTAINER_EDGE_M:g} m), "
-                         f"bed height {self.bed_height_m:.4f} m")
+                         f"{expected}")
         else:
             lines.append(f"honours the container and the bead count: {self.n_beads} beads of {d_mm:g} mm in the "
-                         f"{self.container_edge_m:g} m container, bed height {self.bed_height_m:.4f} m; the mass is "
-                         f"{self.mass_kg:.3f} kg, not the rig's {self.rig_mass_kg:.3f} kg")
+                         f"{self.container_edge_m:g} m container, {expected}; the mass is {self.mass_kg:.3f} kg, "
+                         f"not the rig's {self.rig_mass_kg:.3f} kg")
         return lines
 
 
