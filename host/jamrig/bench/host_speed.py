@@ -7,6 +7,7 @@ import tempfile
 import threading
 import time
 import tty
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -67,21 +68,8 @@ def cpu_figure(seconds: float = 5.0) -> Figure:
     link = Link(os.ttyname(slave), baudrate=MAX_BAUD, on_receive=lambda item: None)
     bytes_per_s = MAX_BAUD / 10
     stop = threading.Event()
-
-    def feed() -> None:
-        t0 = time.monotonic()
-        sent = 0
-        while not stop.is_set():
-            due = int((time.monotonic() - t0) * bytes_per_s)
-            if due > sent:
-                off = sent % len(stream)
-                chunk = stream[off : off + min(due - sent, 4096)]
-                os.write(master, chunk)
-                sent += len(chunk)
-            else:
-                time.sleep(0.001)
-
-    feeder = threading.Thread(target=feed, daemon=True)
+    feeder = threading.Thread(target=_pace, args=(lambda c: os.write(master, c), stream, bytes_per_s, stop.is_set),
+                              daemon=True)
     time.sleep(0.2)
     feeder.start()
     t0 = time.monotonic()
@@ -94,30 +82,31 @@ def cpu_figure(seconds: float = 5.0) -> Figure:
     frames = link.stats.frames_ok
     link.close()
     os.close(master)
-    # process CPU includes the feeder thread: measure it alone and subtract
-    feeder_cpu = _feeder_cpu(stream, bytes_per_s, seconds)
+    # process CPU includes the feeder thread: measure the feeder alone (into /dev/null) and subtract
+    null = os.open(os.devnull, os.O_WRONLY)
+    c0, t1 = time.process_time(), time.monotonic()
+    _pace(lambda c: os.write(null, c), stream, bytes_per_s, lambda: time.monotonic() - t1 > seconds)
+    feeder_cpu = time.process_time() - c0
+    os.close(null)
     frac = max(0.0, (cpu1 - cpu0) - feeder_cpu) / wall
     return Figure("host CPU at the maximum link rate (1 Mbaud, reader thread)", frac, "core",
                   "10 % of one core", 0.10, "<= 0.10", met=at_most(frac, 0.10),
                   note=f"{frames / wall:.0f} frames/s received; feeder CPU subtracted")
 
 
-def _feeder_cpu(stream: bytes, bytes_per_s: float, seconds: float) -> float:
-    fd = os.open(os.devnull, os.O_WRONLY)
-    c0 = time.process_time()
+def _pace(write: Callable[[bytes], object], stream: bytes, bytes_per_s: float, done: Callable[[], bool]) -> None:
+    """Writes the stream over and over at bytes_per_s until done()."""
     t0 = time.monotonic()
     sent = 0
-    while time.monotonic() - t0 < seconds:
+    while not done():
         due = int((time.monotonic() - t0) * bytes_per_s)
         if due > sent:
             off = sent % len(stream)
             chunk = stream[off : off + min(due - sent, 4096)]
-            os.write(fd, chunk)
+            write(chunk)
             sent += len(chunk)
         else:
             time.sleep(0.001)
-    os.close(fd)
-    return time.process_time() - c0
 
 
 def hdf5_figure() -> Figure:
