@@ -163,6 +163,19 @@ def _cmd_demo(a: argparse.Namespace) -> int:
     return demo(Path(a.out))
 
 
+def _cmd_dem(a: argparse.Namespace) -> int:
+    from jamrig.dem import run_dem
+    from jamrig.dem.run import LiggghtsError
+
+    try:
+        out = run_dem(a.campaign, a.out, scale=a.scale, np=a.np, seeds=a.seeds, progress=not a.quiet)
+    except LiggghtsError as exc:
+        print(f"jamrig dem: LIGGGHTS failed: {exc}", file=sys.stderr)
+        return 1
+    print(f"recording: {out}")
+    return 0
+
+
 def _cmd_gui(a: argparse.Namespace, rest: list[str]) -> int:
     from jamrig.gui.app import main as gui_main
 
@@ -243,6 +256,16 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="smoke campaign on the simulated rig, analysed, with its report")
     d.add_argument("--out", default="build/demo")
     d.set_defaults(func=_cmd_demo)
+
+    dm = sub.add_parser("dem", help="run the campaign's DEM model on LIGGGHTS into a recording")
+    dm.add_argument("campaign", help="campaign TOML file")
+    dm.add_argument("--out", required=True, help="recording to write (FILE.h5, backend dem)")
+    dm.add_argument("--scale", choices=["ci", "paper"], default="ci",
+                    help="ci: reduced bed, about a minute on 2 cores; paper: the paper's full bed (hours)")
+    dm.add_argument("--np", type=int, default=1, help="MPI ranks (mpirun -np N)")
+    dm.add_argument("--seeds", type=int, default=None, help="insertion seeds per setpoint (default 3 ci, 5 paper)")
+    dm.add_argument("--quiet", action="store_true", help="no progress output")
+    dm.set_defaults(func=_cmd_dem)
 
     g = sub.add_parser("gui", help="live view: operate the rig and watch the campaign (Qt window)",
                        add_help=False)
