@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
@@ -9,6 +10,7 @@ import h5py
 import numpy as np
 import pytest
 
+from jamrig.cli import main
 from jamrig.dem import run_dem
 from jamrig.recording import read_recording
 from jamrig_analysis.io import load
@@ -73,3 +75,20 @@ def test_dem_recording_passes_the_rig_recording_checks(dem_recording: tuple[Path
         assert f["cycles/0001/t_s"].attrs["unit"] == "s"
     report = reconcile(path, path, tmp_path / "reconcile")  # `jamrig reconcile --sim dem.h5 --real ...`
     assert report is not None and any((tmp_path / "reconcile").iterdir())
+
+
+def test_reconcile_dem_against_a_rig_recording(dem_recording: tuple[Path, float], tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    """`jamrig reconcile --sim dem.h5 --real rig.h5` on the DEM output and a rig run of the same campaign."""
+    path, _ = dem_recording
+    campaign = tmp_path / "c.toml"
+    campaign.write_text(CAMPAIGN + "[vacuum]\nsettle_s = 1.0\n")
+    rig = tmp_path / "rig.h5"
+    assert main(["run", str(campaign), "--backend", "sim", "--out", str(rig), "--quiet"]) == 0
+    out = tmp_path / "rc"
+    assert main(["reconcile", "--sim", str(path), "--real", str(rig), "--out", str(out)]) == 0
+    verdict = [line for line in capsys.readouterr().out.splitlines() if line.strip()][-3:]
+    assert len(verdict) == 3
+    doc = json.loads((out / "report.json").read_text())
+    assert {"mismatch", "effect", "fit"} <= set(doc)
+    assert doc["fit"]["before"]["rmse_n"] >= 0 and (out / "report.md").exists()

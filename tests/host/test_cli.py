@@ -15,7 +15,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def test_python_dash_m_and_help() -> None:
     r = subprocess.run([sys.executable, "-m", "jamrig", "--help"], capture_output=True, text=True, check=True)
-    for command in ("run", "status", "ports", "export", "analyze", "reconcile", "demo", "bench", "firmware"):
+    commands = ("run", "status", "ports", "export", "analyze", "reconcile", "demo", "bench", "firmware", "dem", "gui")
+    for command in commands:
         assert command in r.stdout
 
 
