@@ -463,3 +463,42 @@ TEST(Link, EveryHostToDeviceIdOfTheSchemaIsACommand) {
     EXPECT_EQ(nak_of(r.replies(from)[0]).error, uint8_t(NakCode::bad_length)) << id;
   }
 }
+
+TEST(Link, FastCrcEqualsTheCodecsCrc) {
+  uint8_t buf[130];
+  uint32_t x = 12345;
+  for (int round = 0; round < 200; ++round) {
+    size_t n = size_t(round) % sizeof buf;
+    for (size_t i = 0; i < n; ++i) {
+      x = x * 1103515245u + 12345u;
+      buf[i] = uint8_t(x >> 16);
+    }
+    EXPECT_EQ(core::Link::crc16(buf, n), proto::crc16_ccitt_false(buf, n)) << n;
+  }
+  const uint8_t check[] = {'1', '2', '3', '4', '5', '6', '7', '8', '9'};
+  EXPECT_EQ(core::Link::crc16(check, 9), 0x29B1);  // the CRC-16/CCITT-FALSE check value
+}
+
+TEST(Link, EncodeMatchesTheCodecsFrames) {
+  proto::Samples s{};
+  s.first_counter = 77;
+  s.dropped_total = 3;
+  s.samples_count = 6;
+  for (int i = 0; i < 6; ++i) {
+    s.samples[i].t_us = uint32_t(i * 2000);
+    s.samples[i].vacuum_pa = 40000 + i;
+    s.samples[i].flags = uint8_t(i);
+  }
+  uint8_t a[proto::kMaxWire], b[proto::kMaxWire];
+  size_t na = proto::encode_message(s, 9, a);
+  size_t nb = core::Link::encode<proto::Samples, 116>(s, 9, b);
+  ASSERT_EQ(na, nb);
+  EXPECT_EQ(0, memcmp(a, b, na));
+  proto::Status st{};
+  st.vacuum_pa = -5;
+  st.frames_bad = 0x0100;
+  na = proto::encode_message(st, 0, a);
+  nb = core::Link::encode(st, 0, b);
+  ASSERT_EQ(na, nb);
+  EXPECT_EQ(0, memcmp(a, b, na));
+}

@@ -60,14 +60,17 @@ int16_t uart_read() {
 uint16_t uart_tx_free() { return uint16_t(kTxSize - g_tx_count); }
 
 void uart_write(const uint8_t* p, uint16_t n) {
+  // Copy first, publish the count once: one short critical section per frame, not per byte.
+  uint8_t head = g_tx_head;
   for (uint16_t i = 0; i < n; ++i) {
-    g_tx[g_tx_head] = p[i];
-    g_tx_head = uint8_t(g_tx_head + 1 == kTxSize ? 0 : g_tx_head + 1);
-    uint8_t sreg = SREG;
-    cli();
-    g_tx_count = uint8_t(g_tx_count + 1);
-    SREG = sreg;
+    g_tx[head] = p[i];
+    head = uint8_t(head + 1 == kTxSize ? 0 : head + 1);
   }
+  uint8_t sreg = SREG;
+  cli();
+  g_tx_head = head;
+  g_tx_count = uint8_t(g_tx_count + n);
+  SREG = sreg;
   UCSR0B |= _BV(UDRIE0);
 }
 

@@ -3,6 +3,7 @@
 #include <stdint.h>
 
 #include "../protocol/messages_gen.h"
+#include "compiler.h"
 #include "faults.h"
 #include "loadcell.h"
 #include "vacuum.h"
@@ -16,7 +17,7 @@ class Cycle {
  public:
   void start(Device& d, const proto::CycleParams& p, uint32_t now_us);
   // One pass. failed: `fault` says why (the device then ends the cycle as faulted).
-  OpResult poll(Device& d, uint32_t now_us, FaultInfo& fault);
+  JAMRIG_NOINLINE OpResult poll(Device& d, uint32_t now_us, FaultInfo& fault);
   proto::Phase phase() const { return phase_; }
   uint16_t id() const { return p_.cycle_id; }
   int32_t peak_counts() const { return peak_counts_; }

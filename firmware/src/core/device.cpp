@@ -36,6 +36,7 @@ void Device::begin(Hal& hal, uint32_t now_us, uint8_t reset_flags) {
 }
 
 void Device::apply_config() {
+  travel_steps_ = um_to_steps(int32_t(cfg_.travel_um), cfg_.steps_per_mm);
   load_.configure(cfg_.load_counts_per_n, cfg_.load_rated_n);
   hal_->set_hx711_fast(cfg_.hx711_rate_hz == 80);
   telemetry_.configure(cfg_.sample_rate_hz, now_us_);
@@ -249,7 +250,7 @@ void Device::handle(const proto::Hello&) {
       ++n;
     }
     l.text_len = n;
-    link_.event(l);
+    link_.event<proto::Log, 1 + 16>(l);  // the longest text above has 16 characters
   }
 }
 
@@ -389,12 +390,18 @@ void Device::poll(uint32_t now_us) {
   last_poll_us_ = now_us;
   now_us_ = now_us;
   uptime_rem_us_ += dt;
-  uptime_ms_ += uptime_rem_us_ / 1000u;
-  uptime_rem_us_ %= 1000u;
+  while (uptime_rem_us_ >= 1000u) {  // usually 0 or 1 rounds: cheaper than a division
+    uptime_rem_us_ -= 1000u;
+    ++uptime_ms_;
+  }
 
   // Inputs. The switch is read before the step generator's state (see faults.cpp).
-  vacuum_mv_ = hal_->vacuum_mv();
-  vacuum_pa_ = vacuum_pa_from_mv(vacuum_mv_);
+  uint16_t mv = hal_->vacuum_mv();
+  if (mv != vacuum_mv_ || !vacuum_valid_) {  // the ADC average changes far less often than passes
+    vacuum_mv_ = mv;
+    vacuum_pa_ = vacuum_pa_from_mv(mv);
+    vacuum_valid_ = true;
+  }
   fresh_load_ = load_.poll(*hal_, now_us);
   limit_ = hal_->limit_top();
 
@@ -413,12 +420,12 @@ void Device::poll(uint32_t now_us) {
     in.homing = homing;
     in.position = hal_->step_position();
     in.limit_zone = int32_t(cfg_.steps_per_mm);  // 1 mm
-    in.travel_steps = um_to_steps(int32_t(cfg_.travel_um), cfg_.steps_per_mm);
+    in.travel_steps = travel_steps_;
     in.heartbeat_armed = hb_armed_;
-    in.ms_since_command = uint32_t(now_us - last_cmd_us_) / 1000u;
+    in.us_since_command = uint32_t(now_us - last_cmd_us_);
     in.overloaded = fresh_load_ && load_.overloaded();  // judged on each new conversion
     in.load_counts = load_.counts();
-    in.ms_since_conversion = load_.ms_since_conversion(now_us);
+    in.us_since_conversion = load_.us_since_conversion(now_us);
     if (check_faults(in, cfg_, f)) raise_fault(f);
   }
 

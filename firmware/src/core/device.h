@@ -3,6 +3,7 @@
 #include <stdint.h>
 
 #include "../protocol/messages_gen.h"
+#include "compiler.h"
 #include "cycle.h"
 #include "faults.h"
 #include "hal.h"
@@ -40,19 +41,19 @@ class Device {
   uint32_t vacuum_target() const { return regulator_.target(); }
 
   // Command handlers (called by the dispatcher with the decoded message).
-  void handle(const proto::Hello& m);
-  void handle(const proto::GetConfig& m);
-  void handle(const proto::SetConfig& m);
-  void handle(const proto::Home& m);
-  void handle(const proto::Tare& m);
-  void handle(const proto::Move& m);
-  void handle(const proto::SetVacuum& m);
-  void handle(const proto::Vent& m);
-  void handle(const proto::RunCycle& m);
-  void handle(const proto::Abort& m);
-  void handle(const proto::Heartbeat& m);
-  void handle(const proto::GetStatus& m);
-  void handle(const proto::ClearFault& m);
+  JAMRIG_NOINLINE void handle(const proto::Hello& m);
+  JAMRIG_NOINLINE void handle(const proto::GetConfig& m);
+  JAMRIG_NOINLINE void handle(const proto::SetConfig& m);
+  JAMRIG_NOINLINE void handle(const proto::Home& m);
+  JAMRIG_NOINLINE void handle(const proto::Tare& m);
+  JAMRIG_NOINLINE void handle(const proto::Move& m);
+  JAMRIG_NOINLINE void handle(const proto::SetVacuum& m);
+  JAMRIG_NOINLINE void handle(const proto::Vent& m);
+  JAMRIG_NOINLINE void handle(const proto::RunCycle& m);
+  JAMRIG_NOINLINE void handle(const proto::Abort& m);
+  JAMRIG_NOINLINE void handle(const proto::Heartbeat& m);
+  JAMRIG_NOINLINE void handle(const proto::GetStatus& m);
+  JAMRIG_NOINLINE void handle(const proto::ClearFault& m);
   template <class M>
   void handle(const M&) {}
   // NAK precedence after bad_length: faulted, then busy; false when the command was refused.
@@ -62,23 +63,23 @@ class Device {
   friend class Cycle;
   enum class Op : uint8_t { none, home, tare, move };
 
-  void dispatch(const Command& c);
+  JAMRIG_NOINLINE void dispatch(const Command& c);
   template <class M>
   void run(const proto::FrameView& f);
-  void ack();
-  void nak(proto::NakCode e);
+  JAMRIG_NOINLINE void ack();
+  JAMRIG_NOINLINE void nak(proto::NakCode e);
   void enter_safe();
-  void raise_fault(const FaultInfo& f);
-  void end_cycle(proto::CycleStatus status, proto::FaultCode code);
-  void phase_event(proto::Phase ph, bool entered);
+  JAMRIG_NOINLINE void raise_fault(const FaultInfo& f);
+  JAMRIG_NOINLINE void end_cycle(proto::CycleStatus status, proto::FaultCode code);
+  JAMRIG_NOINLINE void phase_event(proto::Phase ph, bool entered);
   void apply_config();
   void start_home();
   void start_tare();
   void start_move(int32_t target_steps, uint32_t speed_um_s);
   OpResult poll_op(Op op, FaultInfo& f);
   void set_vacuum_target(uint32_t pa);
-  void take_sample();
-  void send_samples();
+  JAMRIG_NOINLINE void take_sample();
+  JAMRIG_NOINLINE void send_samples();
 
   Hal* hal_;
   Link link_;
@@ -104,6 +105,8 @@ class Device {
   bool limit_;
   uint16_t vacuum_mv_;
   int32_t vacuum_pa_;
+  bool vacuum_valid_;
+  int32_t travel_steps_;
   ValveOutputs out_;
   uint32_t now_us_;
   uint32_t last_cmd_us_;

@@ -26,10 +26,12 @@ bool check_faults(const FaultInputs& in, const proto::DeviceConfig& cfg, FaultIn
   if (in.moving && !in.homing && (in.position > in.travel_steps || in.position < -in.limit_zone))
     return set(out, proto::FaultCode::travel_limit, in.position, in.travel_steps);
   if (in.overloaded) return set(out, proto::FaultCode::overload, in.load_counts, 0);
-  if (in.ms_since_conversion > kTareTimeoutMs)
-    return set(out, proto::FaultCode::load_cell_timeout, int32_t(in.ms_since_conversion), 0);
-  if (in.heartbeat_armed && cfg.heartbeat_timeout_ms > 0 && in.ms_since_command > cfg.heartbeat_timeout_ms)
-    return set(out, proto::FaultCode::heartbeat_lost, int32_t(in.ms_since_command), 0);
+  // Times compare in microseconds (a division per pass would cost the Uno 40 us each).
+  if (in.us_since_conversion >= (kTareTimeoutMs + 1u) * 1000u)
+    return set(out, proto::FaultCode::load_cell_timeout, int32_t(in.us_since_conversion / 1000u), 0);
+  if (in.heartbeat_armed && cfg.heartbeat_timeout_ms > 0 &&
+      in.us_since_command >= (uint32_t(cfg.heartbeat_timeout_ms) + 1u) * 1000u)
+    return set(out, proto::FaultCode::heartbeat_lost, int32_t(in.us_since_command / 1000u), 0);
   return false;
 }
 

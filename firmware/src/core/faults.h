@@ -26,10 +26,10 @@ struct FaultInputs {
   int32_t limit_zone;    // steps below home where the closed switch is expected (1 mm)
   int32_t travel_steps;
   bool heartbeat_armed;
-  uint32_t ms_since_command;
+  uint32_t us_since_command;
   bool overloaded;
   int32_t load_counts;
-  uint32_t ms_since_conversion;
+  uint32_t us_since_conversion;
 };
 
 // Finds the first fault in this pass; false when there is none.

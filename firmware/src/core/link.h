@@ -1,8 +1,10 @@
 // Link layer: frames in, duplicate detection with the cached reply, ordered replies and events out.
 #pragma once
+#include <stddef.h>
 #include <stdint.h>
 
 #include "../protocol/frame.h"
+#include "compiler.h"
 #include "hal.h"
 
 namespace jamrig {
@@ -35,10 +37,10 @@ class Link {
   // Answers the command last returned by poll() after executing it: encodes the reply into the
   // cache (with the command's key, so a retransmission gets it again) and sends it.
   template <class M>
-  void reply(Hal& hal, const M& msg) {
+  JAMRIG_NOINLINE void reply(Hal& hal, const M& msg) {
     static_assert(proto::kHeaderBytes + M::kFixedSize + proto::kCrcBytes + 2 <= kReplyMax,
                   "reply larger than the reply cache");
-    cache_len_ = uint8_t(proto::encode_message(msg, cmd_seq_, cache_));
+    cache_len_ = encode<M>(msg, cmd_seq_, cache_);
     cache_valid_ = true;
     key_seq_ = cmd_seq_;
     key_id_ = cmd_id_;
@@ -50,32 +52,48 @@ class Link {
 
   // Refuses the command last returned by poll(): a NAK is not cached (the command was not
   // executed, so a retransmission is evaluated again) and the previous cache stays.
-  void refuse(Hal& hal, const proto::Nak& msg) {
-    pending_len_ = uint8_t(proto::encode_message(msg, cmd_seq_, nak_));
+  JAMRIG_NOINLINE void refuse(Hal& hal, const proto::Nak& msg) {
+    pending_len_ = encode<proto::Nak>(msg, cmd_seq_, nak_);
     pending_ = nak_;
     flush(hal);
   }
 
   // Queues an event under the next event sequence number; a full queue drops it (the host sees
-  // the gap in the sequence numbers).
-  template <class M>
-  void event(const M& msg) {
-    uint8_t wire[proto::kMaxWire];
-    uint8_t n = uint8_t(proto::encode_message(msg, event_seq_++, wire));
+  // the gap in the sequence numbers). kPayload bounds the payload (a LOG's text is variable).
+  template <class M, size_t kPayload = M::kFixedSize>
+  JAMRIG_NOINLINE void event(const M& msg) {
+    uint8_t wire[proto::kHeaderBytes + kPayload + proto::kCrcBytes + 2];
+    uint8_t n = encode<M, kPayload>(msg, event_seq_++, wire);
     queue_event(wire, n);
   }
+
+  // Encodes and sends a stream frame (SAMPLES, at most 6 samples) with its own running number.
+  JAMRIG_NOINLINE void stream(Hal& hal, const proto::Samples& msg) {
+    constexpr size_t kPayload = proto::Samples::kFixedSize + 6 * proto::Sample::kSize;
+    uint8_t wire[proto::kHeaderBytes + kPayload + proto::kCrcBytes + 2];
+    uint8_t n = encode<proto::Samples, kPayload>(msg, stream_seq_++, wire);
+    hal.tx_write(wire, n);
+  }
+
+  // Frames one message into wire (room for header + kPayload + CRC + 2): the payload is packed
+  // straight behind the header, so only this frame's bytes sit on the stack (encode_message of
+  // frame.h keeps a 120-byte payload and a 125-byte frame buffer besides the wire buffer).
+  template <class M, size_t kPayload = M::kFixedSize>
+  static uint8_t encode(const M& msg, uint8_t seq, uint8_t* wire) {
+    uint8_t raw[proto::kHeaderBytes + kPayload + proto::kCrcBytes];
+    size_t n = proto::pack_payload(msg, raw + proto::kHeaderBytes);
+    return finish(raw, n, M::kId, seq, wire);
+  }
+  // CRC-16/CCITT-FALSE a byte at a time without a table (the same value as frame.h's bitwise
+  // crc16_ccitt_false, about 6 times faster on the AVR: a 125-byte frame in 0.15 ms, not 1 ms).
+  static uint16_t crc16(const uint8_t* data, size_t n);
+  // Header, CRC, COBS and delimiter around the n payload bytes at raw + kHeaderBytes.
+  static uint8_t finish(uint8_t* raw, size_t n, uint8_t id, uint8_t seq, uint8_t* wire);
 
   // Sends what waits: the pending reply first, then queued events, whole frames only.
   void flush(Hal& hal);
   // True when nothing waits and `wire_bytes` fit in the transmit queue (for telemetry).
   bool stream_room(Hal& hal, uint16_t wire_bytes) const;
-  // Encodes and sends a stream frame (SAMPLES) with its own running sequence number.
-  template <class M>
-  void stream(Hal& hal, const M& msg) {
-    uint8_t wire[proto::kMaxWire];
-    uint8_t n = uint8_t(proto::encode_message(msg, stream_seq_++, wire));
-    hal.tx_write(wire, n);
-  }
 
   uint16_t frames_bad() const { return frames_bad_; }
   uint32_t events_dropped() const { return events_dropped_; }

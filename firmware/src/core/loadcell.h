@@ -22,7 +22,7 @@ class LoadCell {
   bool overloaded() const;
   bool tared() const { return tared_; }
   void clear_tare() { tared_ = false; offset_ = 0; }
-  uint32_t ms_since_conversion(uint32_t now_us) const { return uint32_t(now_us - last_conv_us_) / 1000u; }
+  uint32_t us_since_conversion(uint32_t now_us) const { return uint32_t(now_us - last_conv_us_); }
 
   // Tare: averages the next 8 conversions. failed = a gap of more than 500 ms (waited_ms says).
   void tare_start(uint32_t now_us);

@@ -55,7 +55,10 @@ void Motion::start(Hal& hal, int32_t target, float v_max, float accel) {
   accel_ = accel < 1.0f ? 1.0f : accel;
   active_ = steps_ > 0;
   if (!active_) return;
-  hal.step_start(down_, steps_, rate_to_interval_ns(profile_rate(0, steps_, v_max_, accel_)));
+  float ramp = v_max_ * v_max_ / (2.0f * accel_);
+  ramp_steps_ = ramp > 4.0e9f ? 0xFFFFFFFFu : uint32_t(ramp);
+  interval_ns_ = rate_to_interval_ns(profile_rate(0, steps_, v_max_, accel_));
+  hal.step_start(down_, steps_, interval_ns_);
 }
 
 void Motion::update(Hal& hal) {
@@ -66,7 +69,15 @@ void Motion::update(Hal& hal) {
   }
   uint32_t left = hal.step_remaining();
   uint32_t done = steps_ - left;
-  hal.step_set_interval(rate_to_interval_ns(profile_rate(done, steps_, v_max_, accel_)));
+  // Cruising (both parabolas above v_max): the interval stands, no square roots this pass.
+  if (done > ramp_steps_ && left > ramp_steps_ + 1u) {
+    uint32_t cruise = rate_to_interval_ns(v_max_);
+    if (cruise == interval_ns_) return;
+    interval_ns_ = cruise;
+  } else {
+    interval_ns_ = rate_to_interval_ns(profile_rate(done, steps_, v_max_, accel_));
+  }
+  hal.step_set_interval(interval_ns_);
 }
 
 void Motion::stop(Hal& hal) {

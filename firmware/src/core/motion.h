@@ -40,6 +40,8 @@ class Motion {
   uint32_t steps_;
   float v_max_;
   float accel_;
+  uint32_t ramp_steps_;     // steps to reach v_max from rest: v_max^2 / 2a
+  uint32_t interval_ns_;    // the interval last given to the step generator
 };
 
 // Step interval in nanoseconds for a rate in steps/s.

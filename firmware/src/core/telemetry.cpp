@@ -33,7 +33,8 @@ void Telemetry::push(const proto::Sample& s) {
     ++dropped_;
     return;
   }
-  uint8_t at = uint8_t((head_ + count_) % kRing);
+  uint8_t at = uint8_t(head_ + count_);
+  if (at >= kRing) at = uint8_t(at - kRing);
   ring_[at] = s;
   numbers_[at] = number;
   ++count_;
@@ -41,20 +42,26 @@ void Telemetry::push(const proto::Sample& s) {
 
 bool Telemetry::ready(uint32_t now_us, proto::Samples& msg) const {
   if (count_ == 0) return false;
+  // Decide on the counters alone (cheap, every pass); copy the samples only for a ready batch.
   uint32_t first = numbers_[head_];
-  uint8_t n = 0;
+  uint8_t n = 1;
+  uint8_t at = head_;
   bool gap = false;
   while (n < count_ && n < kSamplesPerFrame) {
-    uint8_t at = uint8_t((head_ + n) % kRing);
+    at = uint8_t(at + 1 == kRing ? 0 : at + 1);
     if (numbers_[at] != first + n) {
       gap = true;
       break;
     }
-    msg.samples[n] = ring_[at];
     ++n;
   }
   bool old = uint32_t(now_us - ring_[head_].t_us) >= kSampleFlushUs;
   if (n < kSamplesPerFrame && !gap && !old) return false;
+  at = head_;
+  for (uint8_t i = 0; i < n; ++i) {
+    msg.samples[i] = ring_[at];
+    at = uint8_t(at + 1 == kRing ? 0 : at + 1);
+  }
   msg.first_counter = first;
   msg.dropped_total = dropped_;
   msg.samples_count = n;
@@ -63,7 +70,8 @@ bool Telemetry::ready(uint32_t now_us, proto::Samples& msg) const {
 
 void Telemetry::pop(uint8_t n) {
   if (n > count_) n = count_;
-  head_ = uint8_t((head_ + n) % kRing);
+  head_ = uint8_t(head_ + n);
+  if (head_ >= kRing) head_ = uint8_t(head_ - kRing);
   count_ = uint8_t(count_ - n);
 }
 
