@@ -48,3 +48,9 @@ firmware-test: setup
 	@cmake --build $(FW_NATIVE) -j2 -- --no-print-directory
 	@$(FW_NATIVE)/firmware_tests --gtest_brief=1
 	@$(PY) -m pytest -q -p no:cacheprovider $(FW_DIR)/tools/test_tools.py
+
+# Runs the image in simavr (needs Debian's simavr and libsimavr-dev; the HIL suite of issue 6 is
+# the full test): boot, replies, homing, exact step counts, 500 Hz telemetry, stack and pass time.
+.PHONY: firmware-probe
+firmware-probe: firmware
+	@$(PY) $(FW_DIR)/tools/probe.py $(FW_BUILD)/firmware.elf
