@@ -372,7 +372,11 @@ def gen_cpp(s: sch.Schema) -> str:
         tail = m.fields[-1] if m.fields and m.fields[-1].is_tail else None
         fsize = s.fixed_size(fixed)
         o += [f"// {m.doc}", f"struct {cls} {{", f"  static constexpr uint8_t kId = 0x{m.id:02X};"]
+        tail_max = 0
+        if tail is not None:
+            tail_max = tail.max * (s.fixed_size(s.structs[tail.array].fields) if tail.array else 1)
         o += [f"  static constexpr size_t kFixedSize = {fsize};"]
+        o += [f"  static constexpr size_t kMaxSize = {fsize + tail_max};  // largest payload"]
         o += cpp_struct_members(s, m.fields)
         o += ["};", ""]
         unused = "" if m.fields else "  (void)v; (void)p;\n"

@@ -464,21 +464,6 @@ TEST(Link, EveryHostToDeviceIdOfTheSchemaIsACommand) {
   }
 }
 
-TEST(Link, FastCrcEqualsTheCodecsCrc) {
-  uint8_t buf[130];
-  uint32_t x = 12345;
-  for (int round = 0; round < 200; ++round) {
-    size_t n = size_t(round) % sizeof buf;
-    for (size_t i = 0; i < n; ++i) {
-      x = x * 1103515245u + 12345u;
-      buf[i] = uint8_t(x >> 16);
-    }
-    EXPECT_EQ(core::Link::crc16(buf, n), proto::crc16_ccitt_false(buf, n)) << n;
-  }
-  const uint8_t check[] = {'1', '2', '3', '4', '5', '6', '7', '8', '9'};
-  EXPECT_EQ(core::Link::crc16(check, 9), 0x29B1);  // the CRC-16/CCITT-FALSE check value
-}
-
 TEST(Link, EncodeMatchesTheCodecsFrames) {
   proto::Samples s{};
   s.first_counter = 77;

@@ -32,8 +32,7 @@ Link::Rx Link::poll(Hal& hal, Command& cmd) {
       if (frames_bad_ != 0xFFFF) ++frames_bad_;
       continue;
     }
-    // The CRC trails the payload in the receiver's buffer (little-endian).
-    uint16_t crc = uint16_t(f.payload[f.payload_len] | (uint16_t(f.payload[f.payload_len + 1]) << 8));
+    uint16_t crc = f.crc;
     if (cache_valid_ && f.seq == key_seq_ && f.msg_id == key_id_ && crc == key_crc_) {
       pending_ = cache_;
       pending_len_ = cache_len_;
@@ -47,29 +46,6 @@ Link::Rx Link::poll(Hal& hal, Command& cmd) {
     cmd.crc = crc;
     return Rx::command;
   }
-}
-
-uint16_t Link::crc16(const uint8_t* data, size_t n) {
-  uint16_t crc = 0xFFFF;
-  for (size_t i = 0; i < n; ++i) {
-    uint8_t x = uint8_t((crc >> 8) ^ data[i]);
-    x = uint8_t(x ^ (x >> 4));
-    crc = uint16_t((crc << 8) ^ (uint16_t(x) << 12) ^ (uint16_t(x) << 5) ^ uint16_t(x));
-  }
-  return crc;
-}
-
-uint8_t Link::finish(uint8_t* raw, size_t n, uint8_t id, uint8_t seq, uint8_t* wire) {
-  raw[0] = proto::kProtocolVersion;
-  raw[1] = id;
-  raw[2] = seq;
-  size_t len = proto::kHeaderBytes + n;
-  uint16_t crc = crc16(raw, len);
-  raw[len++] = uint8_t(crc);
-  raw[len++] = uint8_t(crc >> 8);
-  size_t w = proto::cobs_encode(raw, len, wire);
-  wire[w++] = 0;
-  return uint8_t(w);
 }
 
 void Link::flush(Hal& hal) {

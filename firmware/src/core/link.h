@@ -75,20 +75,11 @@ class Link {
     hal.tx_write(wire, n);
   }
 
-  // Frames one message into wire (room for header + kPayload + CRC + 2): the payload is packed
-  // straight behind the header, so only this frame's bytes sit on the stack (encode_message of
-  // frame.h keeps a 120-byte payload and a 125-byte frame buffer besides the wire buffer).
+  // Frames one message into wire (room for header + kPayload + CRC + 2).
   template <class M, size_t kPayload = M::kFixedSize>
   static uint8_t encode(const M& msg, uint8_t seq, uint8_t* wire) {
-    uint8_t raw[proto::kHeaderBytes + kPayload + proto::kCrcBytes];
-    size_t n = proto::pack_payload(msg, raw + proto::kHeaderBytes);
-    return finish(raw, n, M::kId, seq, wire);
+    return uint8_t(proto::encode_message<M, kPayload>(msg, seq, wire));
   }
-  // CRC-16/CCITT-FALSE a byte at a time without a table (the same value as frame.h's bitwise
-  // crc16_ccitt_false, about 6 times faster on the AVR: a 125-byte frame in 0.15 ms, not 1 ms).
-  static uint16_t crc16(const uint8_t* data, size_t n);
-  // Header, CRC, COBS and delimiter around the n payload bytes at raw + kHeaderBytes.
-  static uint8_t finish(uint8_t* raw, size_t n, uint8_t id, uint8_t seq, uint8_t* wire);
 
   // Sends what waits: the pending reply first, then queued events, whole frames only.
   void flush(Hal& hal);

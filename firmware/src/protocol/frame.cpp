@@ -6,8 +6,9 @@ namespace proto {
 
 uint16_t crc16_ccitt_false(const uint8_t* data, size_t n, uint16_t crc) {
   for (size_t i = 0; i < n; ++i) {
-    crc ^= uint16_t(data[i]) << 8;
-    for (uint8_t b = 0; b < 8; ++b) crc = (crc & 0x8000) ? uint16_t((crc << 1) ^ 0x1021) : uint16_t(crc << 1);
+    uint8_t x = uint8_t((crc >> 8) ^ data[i]);
+    x = uint8_t(x ^ (x >> 4));
+    crc = uint16_t((crc << 8) ^ (uint16_t(x) << 12) ^ (uint16_t(x) << 5) ^ uint16_t(x));
   }
   return crc;
 }
@@ -49,13 +50,10 @@ bool cobs_decode(const uint8_t* in, size_t n, uint8_t* out, size_t* out_n) {
   return true;
 }
 
-size_t encode_frame(uint8_t msg_id, uint8_t seq, const uint8_t* payload, size_t n, uint8_t* wire) {
-  if (n > kMaxPayload) return 0;
-  uint8_t raw[kMaxFrame];
+size_t finish_frame(uint8_t* raw, size_t n, uint8_t msg_id, uint8_t seq, uint8_t* wire) {
   raw[0] = kProtocolVersion;
   raw[1] = msg_id;
   raw[2] = seq;
-  for (size_t i = 0; i < n; ++i) raw[kHeaderBytes + i] = payload[i];
   size_t len = kHeaderBytes + n;
   uint16_t crc = crc16_ccitt_false(raw, len);
   raw[len++] = uint8_t(crc);
@@ -63,6 +61,13 @@ size_t encode_frame(uint8_t msg_id, uint8_t seq, const uint8_t* payload, size_t 
   size_t w = cobs_encode(raw, len, wire);
   wire[w++] = 0;
   return w;
+}
+
+size_t encode_frame(uint8_t msg_id, uint8_t seq, const uint8_t* payload, size_t n, uint8_t* wire) {
+  if (n > kMaxPayload) return 0;
+  uint8_t raw[kMaxFrame];
+  for (size_t i = 0; i < n; ++i) raw[kHeaderBytes + i] = payload[i];
+  return finish_frame(raw, n, msg_id, seq, wire);
 }
 
 DecodeError decode_body(const uint8_t* enc, size_t n, uint8_t* buf, FrameView& out) {
@@ -73,6 +78,7 @@ DecodeError decode_body(const uint8_t* enc, size_t n, uint8_t* buf, FrameView& o
   if (len < kHeaderBytes + kCrcBytes) return DecodeError::truncated;
   uint16_t crc = uint16_t(buf[len - 2] | (uint16_t(buf[len - 1]) << 8));
   if (crc16_ccitt_false(buf, len - 2) != crc) return DecodeError::bad_crc;
+  out.crc = crc;
   if (buf[0] != kProtocolVersion) return DecodeError::wrong_version;
   out.msg_id = buf[1];
   out.seq = buf[2];

@@ -358,6 +358,7 @@ void for_each_field(const CycleParams& v, const char* prefix, F& f) {
 struct Hello {
   static constexpr uint8_t kId = 0x01;
   static constexpr size_t kFixedSize = 0;
+  static constexpr size_t kMaxSize = 0;  // largest payload
 };
 
 // Writes the payload to p (at least kMaxPayload bytes); returns its length.
@@ -383,6 +384,7 @@ void for_each_field(const Hello& v, F& f) {
 struct GetConfig {
   static constexpr uint8_t kId = 0x02;
   static constexpr size_t kFixedSize = 0;
+  static constexpr size_t kMaxSize = 0;  // largest payload
 };
 
 // Writes the payload to p (at least kMaxPayload bytes); returns its length.
@@ -408,6 +410,7 @@ void for_each_field(const GetConfig& v, F& f) {
 struct SetConfig {
   static constexpr uint8_t kId = 0x03;
   static constexpr size_t kFixedSize = 37;
+  static constexpr size_t kMaxSize = 37;  // largest payload
   DeviceConfig config;
 };
 
@@ -458,6 +461,7 @@ void for_each_field(const SetConfig& v, F& f) {
 struct Home {
   static constexpr uint8_t kId = 0x04;
   static constexpr size_t kFixedSize = 0;
+  static constexpr size_t kMaxSize = 0;  // largest payload
 };
 
 // Writes the payload to p (at least kMaxPayload bytes); returns its length.
@@ -483,6 +487,7 @@ void for_each_field(const Home& v, F& f) {
 struct Tare {
   static constexpr uint8_t kId = 0x05;
   static constexpr size_t kFixedSize = 0;
+  static constexpr size_t kMaxSize = 0;  // largest payload
 };
 
 // Writes the payload to p (at least kMaxPayload bytes); returns its length.
@@ -508,6 +513,7 @@ void for_each_field(const Tare& v, F& f) {
 struct Move {
   static constexpr uint8_t kId = 0x06;
   static constexpr size_t kFixedSize = 8;
+  static constexpr size_t kMaxSize = 8;  // largest payload
   int32_t target_um;  // mm
   uint32_t speed_um_s;  // mm/s
 };
@@ -538,6 +544,7 @@ void for_each_field(const Move& v, F& f) {
 struct SetVacuum {
   static constexpr uint8_t kId = 0x07;
   static constexpr size_t kFixedSize = 4;
+  static constexpr size_t kMaxSize = 4;  // largest payload
   uint32_t target_pa;  // Pa
 };
 
@@ -564,6 +571,7 @@ void for_each_field(const SetVacuum& v, F& f) {
 struct Vent {
   static constexpr uint8_t kId = 0x08;
   static constexpr size_t kFixedSize = 0;
+  static constexpr size_t kMaxSize = 0;  // largest payload
 };
 
 // Writes the payload to p (at least kMaxPayload bytes); returns its length.
@@ -589,6 +597,7 @@ void for_each_field(const Vent& v, F& f) {
 struct RunCycle {
   static constexpr uint8_t kId = 0x09;
   static constexpr size_t kFixedSize = 30;
+  static constexpr size_t kMaxSize = 30;  // largest payload
   CycleParams params;
 };
 
@@ -633,6 +642,7 @@ void for_each_field(const RunCycle& v, F& f) {
 struct Abort {
   static constexpr uint8_t kId = 0x0A;
   static constexpr size_t kFixedSize = 0;
+  static constexpr size_t kMaxSize = 0;  // largest payload
 };
 
 // Writes the payload to p (at least kMaxPayload bytes); returns its length.
@@ -658,6 +668,7 @@ void for_each_field(const Abort& v, F& f) {
 struct Heartbeat {
   static constexpr uint8_t kId = 0x0B;
   static constexpr size_t kFixedSize = 0;
+  static constexpr size_t kMaxSize = 0;  // largest payload
 };
 
 // Writes the payload to p (at least kMaxPayload bytes); returns its length.
@@ -683,6 +694,7 @@ void for_each_field(const Heartbeat& v, F& f) {
 struct GetStatus {
   static constexpr uint8_t kId = 0x0C;
   static constexpr size_t kFixedSize = 0;
+  static constexpr size_t kMaxSize = 0;  // largest payload
 };
 
 // Writes the payload to p (at least kMaxPayload bytes); returns its length.
@@ -708,6 +720,7 @@ void for_each_field(const GetStatus& v, F& f) {
 struct ClearFault {
   static constexpr uint8_t kId = 0x0D;
   static constexpr size_t kFixedSize = 0;
+  static constexpr size_t kMaxSize = 0;  // largest payload
 };
 
 // Writes the payload to p (at least kMaxPayload bytes); returns its length.
@@ -733,6 +746,7 @@ void for_each_field(const ClearFault& v, F& f) {
 struct Ack {
   static constexpr uint8_t kId = 0x80;
   static constexpr size_t kFixedSize = 1;
+  static constexpr size_t kMaxSize = 1;  // largest payload
   uint8_t command_id;
 };
 
@@ -759,6 +773,7 @@ void for_each_field(const Ack& v, F& f) {
 struct Nak {
   static constexpr uint8_t kId = 0x81;
   static constexpr size_t kFixedSize = 2;
+  static constexpr size_t kMaxSize = 2;  // largest payload
   uint8_t command_id;
   uint8_t error;
 };
@@ -789,6 +804,7 @@ void for_each_field(const Nak& v, F& f) {
 struct Info {
   static constexpr uint8_t kId = 0x82;
   static constexpr size_t kFixedSize = 22;
+  static constexpr size_t kMaxSize = 22;  // largest payload
   uint8_t protocol_version;
   uint32_t schema_hash;
   uint8_t fw_major;
@@ -855,6 +871,7 @@ void for_each_field(const Info& v, F& f) {
 struct Config {
   static constexpr uint8_t kId = 0x83;
   static constexpr size_t kFixedSize = 37;
+  static constexpr size_t kMaxSize = 37;  // largest payload
   DeviceConfig config;
 };
 
@@ -905,6 +922,7 @@ void for_each_field(const Config& v, F& f) {
 struct Status {
   static constexpr uint8_t kId = 0x84;
   static constexpr size_t kFixedSize = 30;
+  static constexpr size_t kMaxSize = 30;  // largest payload
   uint8_t state;
   uint8_t phase;
   uint8_t fault;
@@ -971,6 +989,7 @@ void for_each_field(const Status& v, F& f) {
 struct Samples {
   static constexpr uint8_t kId = 0x90;
   static constexpr size_t kFixedSize = 8;
+  static constexpr size_t kMaxSize = 116;  // largest payload
   uint32_t first_counter;
   uint32_t dropped_total;
   uint8_t samples_count;
@@ -1011,6 +1030,7 @@ void for_each_field(const Samples& v, F& f) {
 struct PhaseEvent {
   static constexpr uint8_t kId = 0x91;
   static constexpr size_t kFixedSize = 8;
+  static constexpr size_t kMaxSize = 8;  // largest payload
   uint16_t cycle_id;
   uint8_t phase;
   uint8_t entered;
@@ -1049,6 +1069,7 @@ void for_each_field(const PhaseEvent& v, F& f) {
 struct CycleResult {
   static constexpr uint8_t kId = 0x92;
   static constexpr size_t kFixedSize = 16;
+  static constexpr size_t kMaxSize = 16;  // largest payload
   uint16_t cycle_id;
   uint8_t status;
   uint8_t fault;
@@ -1095,6 +1116,7 @@ void for_each_field(const CycleResult& v, F& f) {
 struct Fault {
   static constexpr uint8_t kId = 0x93;
   static constexpr size_t kFixedSize = 14;
+  static constexpr size_t kMaxSize = 14;  // largest payload
   uint8_t code;
   uint8_t phase;
   int32_t value_a;
@@ -1137,6 +1159,7 @@ void for_each_field(const Fault& v, F& f) {
 struct Log {
   static constexpr uint8_t kId = 0x94;
   static constexpr size_t kFixedSize = 1;
+  static constexpr size_t kMaxSize = 101;  // largest payload
   uint8_t level;
   uint8_t text_len;
   char text[100];
