@@ -152,8 +152,14 @@ def _cmd_reconcile(a: argparse.Namespace) -> int:
 def _cmd_reconcile_bench(a: argparse.Namespace) -> int:
     from jamrig_analysis.reconcile.bench import reconcile_bench
 
-    result = reconcile_bench(a.trials, a.seed, Path(a.out))
-    print(result)
+    doc = reconcile_bench(a.trials, a.seed, Path(a.out))
+    s = doc["summary"]
+    print(f"reconcile-bench: {s['trials']} blind trials in {s['wall_s']:.0f} s: accuracy {s['accuracy']:.1%}, "
+          f"false positives {s['false_positive_rate'] or 0:.1%}, out-of-list -> unexplained "
+          f"{s['out_of_list_unexplained_rate'] or 0:.1%}")
+    for name, d in s["per_effect"].items():
+        print(f"  {name:18s} {d['correct']:3d} / {d['trials']:3d}")
+    print(f"wrote {Path(a.out) / 'bench.json'} and the confusion matrix figure")
     return 0
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -55,3 +56,25 @@ def test_run_refuses_to_overwrite_a_recording(tmp_path: Path, capsys: pytest.Cap
     assert main(["run", str(ROOT / "examples/smoke.toml"), "--out", str(out)]) == 2
     assert "--resume" in capsys.readouterr().err
     assert out.read_bytes() == b"precious"
+
+
+def test_reconcile_names_the_papers_missing_physics(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    paper = ROOT / "examples" / "paper"
+    out = tmp_path / "paper"
+    assert main(["reconcile", "--sim", str(paper / "sim_summary.csv"), "--real", str(paper / "recording.csv"),
+                 "--out", str(out)]) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if line.strip()]
+    assert len(lines) == 3
+    doc = json.loads((out / "report.json").read_text())
+    assert doc["mismatch"]["detected"] and doc["effect"]["name"] == "membrane_stretch"
+    lo, hi = doc["mismatch"]["pressure_kpa"]
+    assert 30.0 <= lo <= 60.0 < hi  # the collapse above about 40 kPa
+    assert doc["fit"]["after"]["rmse_n"] < doc["fit"]["before"]["rmse_n"]
+    assert (out / "report.md").exists() and list(out.glob("*.png"))
+
+
+def test_reconcile_bench_command_writes_its_scores(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["reconcile-bench", "--trials", "4", "--seed", "5", "--out", str(tmp_path)]) == 0
+    assert "4 blind trials" in capsys.readouterr().out
+    doc = json.loads((tmp_path / "bench.json").read_text())
+    assert doc["summary"]["trials"] == 4 and (tmp_path / "confusion.png").exists()
