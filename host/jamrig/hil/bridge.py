@@ -46,8 +46,13 @@ def sensor_mv(gauge_kpa: float) -> int:
 
 
 def mv_to_pa(mv: int) -> int:
-    """What the firmware computes from a sensor voltage (core/vacuum.cpp)."""
-    return int((MV_AT_ZERO - mv) * FULL_SCALE_PA / (MV_AT_ZERO - MV_AT_FULL))
+    """What the firmware computes from a sensor voltage: the 10-bit ADC code (AVcc = 5 V), then
+    core/vacuum.cpp's conversion (C integer division)."""
+    code = min(1023, mv * 1024 // 5000)
+    mv_q = code * 5000 // 1024
+    num = (int(MV_AT_ZERO) - mv_q) * int(FULL_SCALE_PA)
+    den = int(MV_AT_ZERO - MV_AT_FULL)
+    return num // den if num >= 0 else -((-num) // den)
 
 
 class Bridge:
@@ -80,6 +85,7 @@ class Bridge:
         self._last_vent_cycle = 0
         self._last_safe_cycle = 0
         self._buf = bytearray()
+        self.sampled_peak: dict[int, float] = {}  # grip index -> largest true force at an HX711 conversion
 
     # ------------------------------------------------------------------------------------------
     def sensors(self) -> bytes:
@@ -91,6 +97,9 @@ class Bridge:
         conv = pl.take_conversion()
         if conv is not None:
             inputs |= IN_CONVERSION
+            if pl.gripped:
+                i = len(pl.grips) - 1
+                self.sampled_peak[i] = max(self.sampled_peak.get(i, float("-inf")), pl.force_n)
         return SENSORS.pack(mv, inputs, 0, conv if conv is not None else 0)
 
     def on_report(self, data: bytes) -> None:
@@ -141,7 +150,9 @@ class Bridge:
                 setattr(self.plant.faults, k, bool(v))
             return {"ok": True, "tick": self.tick}, False
         if op == "grips":
-            return {"grips": [dataclasses.asdict(g) for g in self.plant.grips]}, False
+            grips = [{**dataclasses.asdict(g), "peak_force_sampled_n": self.sampled_peak.get(i)}
+                     for i, g in enumerate(self.plant.grips)]
+            return {"grips": grips}, False
         if op == "safety":
             return {"vent_edges": self.vent_edges[-64:], "safe_entries": self.safe_entries[-64:]}, False
         if op == "first_above":
