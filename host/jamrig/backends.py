@@ -8,7 +8,7 @@ from typing import Any
 
 from jamrig.campaign.config import Campaign
 
-BACKENDS = ("sim", "serial")
+BACKENDS = ("sim", "serial", "hil")
 
 
 class BackendError(RuntimeError):
@@ -22,7 +22,7 @@ class Backend:
     name: str
     url: str
     baudrate: int = 115200
-    sim: Any = None  # the SimDevice for name == "sim"
+    sim: Any = None  # the SimDevice for name == "sim", the HilDevice for name == "hil"
     _close: Callable[[], None] = field(default=lambda: None, repr=False)
 
     def close(self) -> None:
@@ -40,6 +40,19 @@ def open_backend(name: str, campaign: Campaign | None = None, *, port: str | Non
                         realtime=realtime, baud=baudrate)
         url = dev.start()
         return Backend("sim", url, baudrate, dev, dev.stop)
+    if name == "hil":
+        from jamrig.campaign.config import Rig
+        from jamrig.hil import BuildError, HilDevice, HilError
+        from jamrig.sim import Effects, RigParams
+
+        rig = campaign.rig if campaign is not None else Rig()
+        hil = HilDevice(RigParams(**asdict(rig)), effects if effects is not None else Effects(), seed=seed)
+        try:
+            url = hil.start()  # builds the firmware (make firmware) and the harness when stale
+        except (BuildError, HilError) as exc:
+            hil.stop()
+            raise BackendError(f"--backend hil: {exc}") from exc
+        return Backend("hil", url, baudrate, hil, hil.stop)
     if name == "serial":
         if not port:
             raise BackendError("--backend serial needs --port PORT (see `jamrig ports`)")

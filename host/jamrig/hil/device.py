@@ -45,6 +45,7 @@ class HilDevice:
         self._proc: subprocess.Popen[bytes] | None = None
         self._out = b""
         self._log_path: Path | None = None
+        self._final: dict[str, Any] | None = None  # grips and stats read just before stop()
 
     # ------------------------------------------------------------------------------------------
     def start(self) -> str:
@@ -71,6 +72,8 @@ class HilDevice:
         proc = self._proc
         if proc is None:
             return
+        with contextlib.suppress(OSError, HilError, ValueError):
+            self._final = {"grips": self._call("grips", 5.0)["grips"], "stats": self._call("stats", 5.0)}
         self._proc = None
         with contextlib.suppress(OSError, HilError, ValueError):
             assert proc.stdin is not None
@@ -144,11 +147,17 @@ class HilDevice:
 
     @property
     def grips(self) -> list[dict[str, Any]]:
-        """The plant's true grips (GripTruth fields) since power-up."""
+        """The plant's true grips since power-up (GripTruth fields plus peak_force_sampled_n, the
+        largest true force at an HX711 conversion); after stop(), as they were at the end."""
+        if self._proc is None and self._final is not None:
+            return list(self._final["grips"])
         return list(self._call("grips")["grips"])
 
     def stats(self) -> dict[str, Any]:
-        """Emulated ticks and time, wall time, speed (emulated s per wall s), bytes, plant state."""
+        """Emulated ticks and time, wall time, speed (emulated s per wall s), bytes, plant state;
+        after stop(), as they were at the end."""
+        if self._proc is None and self._final is not None:
+            return dict(self._final["stats"])
         return self._call("stats")
 
     def safety(self) -> dict[str, list[dict[str, int]]]:

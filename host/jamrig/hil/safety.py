@@ -63,7 +63,9 @@ def abort_to_vent(dev: HilDevice, probe: Probe) -> Timing:
 
 
 def heartbeat_to_safe(dev: HilDevice, probe: Probe, timeout_ms: int = 300) -> Timing:
-    """Host silent while a vacuum target holds: from its last frame's last byte to the safe state."""
+    """Host silent while a vacuum target holds: from its last frame's last byte to the safe state.
+    Leaves the device idle with its previous heartbeat timeout."""
+    before = probe.config().heartbeat_timeout_ms
     probe.configure(heartbeat_timeout_ms=timeout_ms)
     probe.info()  # HELLO arms the watchdog
     _hold_vacuum(probe, 30000)
@@ -75,6 +77,8 @@ def heartbeat_to_safe(dev: HilDevice, probe: Probe, timeout_ms: int = 300) -> Ti
         probe.wait_event(lambda e: isinstance(e, m.Fault) and e.code == m.FaultCode.HEARTBEAT_LOST, 20.0, since)
     finally:
         probe.heartbeat_s = hb
+    probe.ack(m.ClearFault())
+    probe.configure(heartbeat_timeout_ms=before)
     entries = [e for e in dev.safety()["safe_entries"] if e["cycle"] > known]
     if not entries:
         raise AssertionError("heartbeat_lost reported but no safe-state entry seen on the pins")
@@ -85,6 +89,8 @@ def heartbeat_to_safe(dev: HilDevice, probe: Probe, timeout_ms: int = 300) -> Ti
 
 def over_vacuum_to_vent(dev: HilDevice, probe: Probe, trip_pa: int = 20000) -> Timing:
     """A target above the trip level: from the first sensor reading above the trip to the vent opening."""
+    probe.ack(m.Vent())
+    probe.wait_status(lambda st: st.vacuum_pa < trip_pa // 2, 20.0)  # a lower trip level must not trip at once
     probe.configure(max_vacuum_pa=trip_pa)
     known = _last_vent_cycle(dev)
     since = len(probe.got.events)

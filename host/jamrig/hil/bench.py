@@ -1,0 +1,58 @@
+"""HIL figures for `make bench`: safety timings in emulated time, emulator speed, the smoke campaign's wall time."""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+from jamrig.bench.figure import Figure, at_most
+from jamrig.hil.build import REPO, ensure_built
+from jamrig.hil.device import HilDevice
+from jamrig.hil.probe import Probe
+from jamrig.hil.safety import abort_to_vent, heartbeat_to_safe, over_vacuum_to_vent
+from jamrig.sim import RigParams
+
+SMOKE = REPO / "tests" / "hil" / "smoke-hil.toml"
+
+
+def safety_figures(heartbeat_timeout_ms: int = 300) -> list[Figure]:
+    built = ensure_built()
+    with HilDevice(RigParams(contact_depth_mm=3.0, start_position_mm=2.0), seed=5, built=built) as dev:
+        probe = Probe(dev.port)
+        try:
+            timings = [abort_to_vent(dev, probe), heartbeat_to_safe(dev, probe, heartbeat_timeout_ms),
+                       over_vacuum_to_vent(dev, probe)]
+        finally:
+            probe.close()
+    out = []
+    for t in timings:
+        out.append(Figure(f"HIL {t.name}", t.ms, "ms (emulated)", f"target {t.target_ms:g} ms", t.target_ms,
+                          f"<= {t.target_ms:g} ms", met=at_most(t.ms, t.target_ms),
+                          note="firmware.elf in simavr at 16 MHz; pin edges timed in AVR cycles"))
+    return out
+
+
+def smoke_figures() -> list[Figure]:
+    from jamrig.campaign.runner import run_campaign
+
+    held: dict[str, object] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        result = run_campaign(SMOKE, Path(tmp) / "smoke-hil.h5", backend="hil", seed=0,
+                              on_session=lambda s: held.setdefault("s", s))
+        wall = time.perf_counter() - t0
+    stats = held["s"].backend.sim.stats()  # type: ignore[attr-defined]
+    speed = float(stats["speed"])
+    return [
+        Figure("HIL emulator speed (firmware in simavr + plant bridge)", speed, "emulated s / wall s",
+               "real time", 1.0,
+               note=f"{stats['emulated_s']:.1f} emulated s over the reduced smoke campaign"),
+        Figure("HIL reduced smoke campaign, 2 setpoints x 2 repeats", wall, "s (wall)",
+               "its emulated duration", float(stats["emulated_s"]), met=result.ended == "complete",
+               note=f"tests/hil/smoke-hil.toml via --backend hil incl. build check and connect; ended {result.ended}"),
+    ]
+
+
+def figures() -> list[Figure]:
+    return [*safety_figures(), *smoke_figures()]
