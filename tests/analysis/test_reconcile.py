@@ -49,7 +49,10 @@ def test_identifies_hidden_effect(sim, tmp_path, expected):
     if expected not in ("none", "unexplained"):
         assert rep.doc["mismatch"]["detected"]
         if rep.doc["candidates"][expected]["observable"] == "peak_force_n":
-            assert rep.doc["fit"]["after"]["rmse_n"] < rep.doc["fit"]["before"]["rmse_n"]
+            # the fit weights each cycle by its setpoint's scatter: it must improve the BIC, and leave an
+            # RMSE within 1.2x the recording's repeat scatter (the bench criterion)
+            assert rep.doc["fit"]["after"]["bic"] < rep.doc["fit"]["before"]["bic"]
+            assert rep.doc["fit"]["after"]["rmse_n"] <= 1.2 * rep.doc["repeat_scatter_n"]
     if expected == "none":
         assert not rep.doc["mismatch"]["detected"]
 
@@ -96,3 +99,42 @@ def test_mismatched_setpoints_interpolated_and_out_of_range_excluded(tmp_path):
     assert rep.doc["inputs"]["excluded_setpoints_kpa"] == [80.0]
     assert any("interpolated" in m for m in rep.doc["inputs"]["messages"])
     assert rep.effect_name == "none"
+
+
+def test_negative_pressure_offset_measured_from_the_vented_reading(sim, tmp_path):
+    # a gauge reading low makes the regulator pull more vacuum than the setpoint; the 0 kPa cycles vent
+    _, real = _real(Effects(pressure_offset=E.PressureOffset(offset_kpa=-4.5)))
+    rep = reconcile_data(sim, real, tmp_path)
+    assert rep.effect_name == "pressure_offset", rep.doc["effect"]["reasons"]
+    par = rep.doc["effect"]["parameters"]["offset_kpa"]
+    assert abs(par["value"] + 4.5) < 0.2 and par["stderr"] < 0.1
+    assert rep.doc["fit"]["after"]["bic"] < rep.doc["fit"]["before"]["bic"]
+
+
+def test_load_cell_drift_rate_measured_from_the_pre_contact_slope(sim, tmp_path):
+    _, real = _real(CASES["load_cell_drift"])
+    rep = reconcile_data(sim, real, tmp_path)
+    assert rep.effect_name == "load_cell_drift"
+    assert abs(rep.doc["effect"]["parameters"]["drift_n_per_s"]["value"] - 0.008) < 0.0015
+
+
+def test_pressure_leak_named_from_the_trace_when_the_force_is_within_scatter(tmp_path):
+    # matte grains scatter ~30 % and a 0.5/s leak only costs vacuum above the pump's equilibrium (~63 kPa)
+    rig = RigParams(grain_type="matte", roughness_rms_um=0.458, scatter_rel=0.3)
+    sim_c = synthesize_campaign(rig, SPS, 5, Effects(), seed=21, lift_speed_mm_s=2.0)
+    real_c = synthesize_campaign(
+        rig, SPS, 9, Effects(pressure_leak=E.PressureLeak(leak_rate_per_s=0.5)), seed=22, lift_speed_mm_s=1.0,
+        order="random",
+    )
+    rep = reconcile_data(from_frames("sim", traces=sim_c.traces), from_frames("real", traces=real_c.traces), tmp_path)
+    assert rep.effect_name == "pressure_leak", rep.doc["effect"]["reasons"]
+    assert rep.doc["mismatch"]["signal"] == "pressure_kpa"
+
+
+def test_packing_history_located_by_the_previous_cycle(sim, tmp_path):
+    _, real = _real(CASES["packing_history"])
+    rep = reconcile_data(sim, real, tmp_path)
+    assert rep.effect_name == "packing_history"
+    hist = next(s for s in rep.doc["mismatch"]["all_signals"] if s["feature"] == "peak_force_history")
+    assert hist["detected"]
+    assert abs(rep.doc["effect"]["parameters"]["gain_per_kpa"]["value"] - 0.012) < 0.004

@@ -96,13 +96,21 @@ def trace_features(data: CampaignData) -> pd.DataFrame:
 
 @dataclass
 class SimCurve:
-    """Simulated holding force over vacuum: per-setpoint mean with its standard error, interpolated."""
+    """Simulated holding force over vacuum: per-setpoint mean with its standard error, interpolated.
+
+    no_grip_n is the peak a lift reads when nothing holds the object (the simulation's vented cycles, else
+    the recording's): a correction that removes the grip entirely tends to this level, not to zero.
+    """
 
     setpoints_kpa: np.ndarray
     mean_n: np.ndarray
     sem_n: np.ndarray
     std_n: np.ndarray
     count: np.ndarray
+    smoothing: str = "means"
+    no_grip_n: float = 0.0
+    cov_n: np.ndarray | None = None
+    dof: np.ndarray | None = None
 
     def force_n(self, pressure_kpa: np.ndarray | float) -> np.ndarray:
         """Piecewise-linear sim force; beyond the ends continued with the end slopes (model use only)."""
@@ -119,6 +127,33 @@ class SimCurve:
     def sem_at(self, pressure_kpa: np.ndarray) -> np.ndarray:
         """Standard error of the interpolated sim mean."""
         return np.interp(np.asarray(pressure_kpa, dtype=np.float64), self.setpoints_kpa, self.sem_n)
+
+    def interpolation_weights(self, pressure_kpa: np.ndarray) -> np.ndarray:
+        """Matrix W with force_n(p) = W @ mean_n inside the simulated range (clamped at its ends)."""
+        p = np.clip(np.asarray(pressure_kpa, dtype=np.float64), self.setpoints_kpa[0], self.setpoints_kpa[-1])
+        k = self.setpoints_kpa.size
+        w = np.zeros((p.size, k))
+        if k == 1:
+            w[:, 0] = 1.0
+            return w
+        j = np.clip(np.searchsorted(self.setpoints_kpa, p, side="right") - 1, 0, k - 2)
+        x0, x1 = self.setpoints_kpa[j], self.setpoints_kpa[j + 1]
+        frac = (p - x0) / (x1 - x0)
+        rows = np.arange(p.size)
+        w[rows, j] = 1.0 - frac
+        w[rows, j + 1] += frac
+        return w
+
+    def cov_at(self, pressure_kpa: np.ndarray) -> np.ndarray:
+        """Covariance of the sim curve at the given vacuums (a fitted line's errors are shared)."""
+        w = self.interpolation_weights(pressure_kpa)
+        cov = self.cov_n if self.cov_n is not None else np.diag(self.sem_n**2)
+        return w @ cov @ w.T
+
+    def dof_at(self, pressure_kpa: np.ndarray) -> np.ndarray:
+        """Degrees of freedom of the sim curve's error at the given vacuums."""
+        dof = self.dof if self.dof is not None else np.maximum(self.count - 1.0, 1.0)
+        return np.interp(np.asarray(pressure_kpa, dtype=np.float64), self.setpoints_kpa, dof.astype(np.float64))
 
 
 @dataclass
@@ -145,8 +180,47 @@ class Aligned:
         return self.sim.has_traces
 
 
-def sim_curve(sim: CampaignData) -> SimCurve:
-    """Per-setpoint mean and standard error of the simulated peaks."""
+VENTED_KPA = 0.5  # setpoints at or below this vacuum vent the bag: no grip forms
+RELATIVE_SCATTER_MIN_SHARE = 0.05  # setpoints above this share of the largest mean set the relative scatter
+SMOOTH_P_MIN = 0.01  # a smooth curve replaces the means unless the means reject it at this level
+
+
+def scatter_model(sp: np.ndarray, mean: np.ndarray, std: np.ndarray, cnt: np.ndarray, noise_n: float) -> np.ndarray:
+    """Per-setpoint scatter from a pooled model: var = a + (r * mean)^2 (scatter relative to the force).
+
+    Five repeats give a poor standard deviation per setpoint; a holding force scatters in proportion to
+    itself (grain packing), so a pooled relative scatter r plus an absolute floor a (load-cell noise, the
+    vented cycles) describes every setpoint with far fewer unknowns.
+    """
+    dof = np.maximum(cnt - 1, 0).astype(np.float64)
+    big = (mean >= RELATIVE_SCATTER_MIN_SHARE * float(np.max(np.abs(mean)))) & (dof > 0) & (np.abs(mean) > 0)
+    if big.sum() < 3:
+        return std
+    r2 = float(np.sum(dof[big] * (std[big] / mean[big]) ** 2) / np.sum(dof[big]))
+    small = ~big & (dof > 0)  # no grip to speak of (vented cycles): their scatter is the absolute floor
+    a = float(np.sum(dof[small] * std[small] ** 2) / np.sum(dof[small])) if small.any() else 0.0
+    a = max(a, noise_n**2 if np.isfinite(noise_n) else 0.0)
+    return np.sqrt(a + r2 * mean**2)
+
+
+def _no_grip_level(sim: CampaignData, fallback: CampaignData | None) -> float:
+    for data in (sim, fallback):
+        if data is None:
+            continue
+        vented = data.cycles.loc[data.cycles["setpoint_kpa"] <= VENTED_KPA, "peak_force_n"]
+        if vented.notna().any():
+            return float(vented.mean())
+    return 0.0
+
+
+def sim_curve(sim: CampaignData, real: CampaignData | None = None) -> SimCurve:
+    """Per-setpoint mean and standard error of the simulated peaks, smoothed in vacuum when the means allow.
+
+    A straight line (else a parabola) through the gripping setpoints' means replaces them when the means do
+    not reject it (chi-square against the pooled scatter model): a DEM's few seeds per setpoint scatter, the
+    underlying law is smooth in vacuum. Vented (0 kPa) setpoints keep their own mean: no grip forms there,
+    the peak is the load cell's noise, not a point of the grip law.
+    """
     g = sim.cycles.groupby("setpoint_kpa", sort=True)["peak_force_n"]
     mean = g.mean()
     std = g.std(ddof=1).fillna(0.0)
@@ -155,28 +229,46 @@ def sim_curve(sim: CampaignData) -> SimCurve:
     std_eff = np.where(cnt.to_numpy() > 1, std.to_numpy(), pooled if np.isfinite(pooled) else 0.0)
     sp = mean.index.to_numpy(dtype=np.float64)
     m = mean.to_numpy(dtype=np.float64)
-    sem = std_eff / np.sqrt(cnt.to_numpy())
-    if sp.size >= 4 and np.all(sem > 0):
-        # a straight line is used when it describes the simulated means within their errors: less sim noise
-        coef, cov = np.polyfit(sp, m, 1, w=1.0 / sem, cov="unscaled")
-        line = np.polyval(coef, sp)
-        chi2 = float(np.sum(((m - line) / sem) ** 2))
-        if sps.chi2.sf(chi2, sp.size - 2) > 0.01:
-            design = np.vstack([sp, np.ones_like(sp)]).T
-            m = line
-            sem = np.sqrt(np.einsum("ij,jk,ik->i", design, cov, design))
+    noise = float(np.nanmedian(sim.cycles["noise_n"])) if sim.cycles["noise_n"].notna().any() else float("nan")
+    std_model = scatter_model(sp, m, std_eff, cnt.to_numpy(), noise) if np.all(cnt.to_numpy() > 1) else std_eff
+    sem = std_model / np.sqrt(cnt.to_numpy())
+    cov = np.diag(sem**2)
+    dof = np.maximum(cnt.to_numpy() - 1.0, 1.0)
+    smoothing = "means"
+    grip = sp > VENTED_KPA  # vented setpoints form no grip: they keep their own mean, off the grip law
+    x, y, e = sp[grip], m[grip], sem[grip]
+    for deg, name in ((1, "line"), (2, "parabola")):
+        if x.size < deg + 3 or not np.all(e > 0):
+            break
+        coef, coef_cov = np.polyfit(x, y, deg, w=1.0 / e, cov="unscaled")
+        fit = np.polyval(coef, x)
+        chi2 = float(np.sum(((y - fit) / e) ** 2))
+        if sps.chi2.sf(chi2, x.size - deg - 1) > SMOOTH_P_MIN:
+            design = np.vstack([x**k for k in range(deg, -1, -1)]).T
+            m = m.copy()
+            m[grip] = fit
+            cov[np.ix_(grip, grip)] = design @ coef_cov @ design.T
+            sem = np.sqrt(np.diag(cov))
+            dof = dof.copy()
+            dof[grip] = max(float(cnt.to_numpy()[grip].sum()) - deg - 1.0, 1.0)
+            smoothing = name
+            break
     return SimCurve(
         setpoints_kpa=sp,
         mean_n=m,
         sem_n=sem,
-        std_n=std_eff,
+        std_n=std_model,
         count=cnt.to_numpy(),
+        smoothing=smoothing,
+        no_grip_n=_no_grip_level(sim, real),
+        cov_n=cov,
+        dof=dof,
     )
 
 
 def align(sim: CampaignData, real: CampaignData) -> Aligned:
     """Match recording cycles to the sim in vacuum; out-of-range setpoints are excluded (no extrapolation)."""
-    curve = sim_curve(sim)
+    curve = sim_curve(sim, real)
     lo, hi = float(curve.setpoints_kpa.min()), float(curve.setpoints_kpa.max())
     real_feat = trace_features(real)
     cyc = real.cycles.sort_values(["setpoint_kpa", "repeat"]).reset_index(drop=True)

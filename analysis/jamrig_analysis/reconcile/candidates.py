@@ -10,6 +10,7 @@ from scipy.special import expit
 
 from jamrig_analysis.reconcile.align import SimCurve
 
+VENTED_KPA = 0.5
 PA_PER_KPA = 1.0e3
 M2_PER_MM2 = 1.0e-6
 
@@ -87,7 +88,6 @@ class Candidate:
     needs_real_traces: bool = False
     needs_sim_traces: bool = False
     trace_signals: tuple[str, ...] = ()
-    fitted_from_traces: bool = False
 
     def usable(self, ctx: ModelContext) -> bool:
         """Whether this candidate can be fitted with the detail both sides have."""
@@ -107,9 +107,15 @@ def _sim(ctx: ModelContext, p_kpa: np.ndarray | None = None) -> np.ndarray:
     return ctx.curve.force_n(ctx.pressure_kpa if p_kpa is None else p_kpa)
 
 
+def _scaled_grip(ctx: ModelContext, factor: np.ndarray) -> np.ndarray:
+    """Scale the simulated grip (the peak above the no-grip level of an unheld lift) by a factor."""
+    floor = ctx.curve.no_grip_n
+    return floor + (_sim(ctx) - floor) * factor
+
+
 def _membrane_stretch(th: np.ndarray, ctx: ModelContext) -> np.ndarray:
     onset_kpa, decay_kpa = th
-    return _sim(ctx) * np.exp(-np.maximum(ctx.pressure_kpa - onset_kpa, 0.0) / decay_kpa)
+    return _scaled_grip(ctx, np.exp(-np.maximum(ctx.pressure_kpa - onset_kpa, 0.0) / decay_kpa))
 
 
 def _seal_suction(th: np.ndarray, ctx: ModelContext) -> np.ndarray:
@@ -125,9 +131,15 @@ def _pressure_leak(th: np.ndarray, ctx: ModelContext) -> np.ndarray:
     return _sim(ctx, ctx.pressure_kpa * np.exp(-leak_rate_per_s * ctx.t_lift_peak_s))
 
 
+def true_vacuum_kpa(setpoint_kpa: np.ndarray, offset_kpa: float) -> np.ndarray:
+    """True vacuum when the regulator holds the reading (true + offset) at the setpoint; a 0 kPa setpoint
+    vents the bag instead of regulating, so its true vacuum is 0 whatever the gauge reads."""
+    return np.where(setpoint_kpa > VENTED_KPA, np.maximum(setpoint_kpa - offset_kpa, 0.0), 0.0)
+
+
 def _pressure_offset(th: np.ndarray, ctx: ModelContext) -> np.ndarray:
     (offset_kpa,) = th
-    return _sim(ctx, np.maximum(ctx.pressure_kpa - offset_kpa, 0.0))
+    return _sim(ctx, true_vacuum_kpa(ctx.pressure_kpa, float(offset_kpa)))
 
 
 def _frame_compliance(th: np.ndarray, ctx: ModelContext) -> np.ndarray:
@@ -137,7 +149,7 @@ def _frame_compliance(th: np.ndarray, ctx: ModelContext) -> np.ndarray:
 
 def _jamming_threshold(th: np.ndarray, ctx: ModelContext) -> np.ndarray:
     threshold_kpa, width_kpa = th
-    return _sim(ctx) * expit((ctx.pressure_kpa - threshold_kpa) / width_kpa)
+    return _scaled_grip(ctx, expit((ctx.pressure_kpa - threshold_kpa) / width_kpa))
 
 
 def _packing_history(th: np.ndarray, ctx: ModelContext) -> np.ndarray:
@@ -190,7 +202,6 @@ CANDIDATES: tuple[Candidate, ...] = (
         predict=_pressure_leak,
         needs_real_traces=True,
         trace_signals=("pressure_drop_kpa",),
-        fitted_from_traces=True,
     ),
     Candidate(
         name="pressure_offset",

@@ -11,13 +11,14 @@ from scipy.stats import spearmanr
 
 from jamrig_analysis.reconcile.align import Aligned
 from jamrig_analysis.reconcile.candidates import CANDIDATES, Candidate, ModelContext
-from jamrig_analysis.reconcile.locate import Signal, p_to_z, summary_signal
+from jamrig_analysis.reconcile.locate import Signal, cycle_signals, p_to_z, previous_vacuum_kpa, summary_signal
 
 BIC_MIN_GAIN = 10.0
 BIC_AMBIGUOUS = 2.0
 STRUCTURE_Z = 3.5
 TREND_Z = 3.5
 CV_TOP = 3
+LEAK_VISIBLE_KPA = 0.5
 
 
 @dataclass
@@ -34,10 +35,12 @@ class CandidateFit:
     observable: str
     prediction: np.ndarray
     cv_rmse: float = float("nan")
+    cv_score: float = float("nan")
     structure_z: float = float("nan")
     trend_z: float = float("nan")
     signature_ok: bool = True
     extra_bic_gain: float = 0.0
+    measured: bool = False
 
 
 @dataclass
@@ -56,10 +59,8 @@ def build_context(al: Aligned) -> ModelContext:
     """Per-cycle inputs of the candidate models."""
     c = al.cycles
     n = len(c)
-    order = np.argsort(c["run_index"].to_numpy(), kind="stable")
     sp = c["setpoint_kpa"].to_numpy(dtype=np.float64)
-    prev = sp.copy()
-    prev[order[1:]] = sp[order[:-1]]
+    prev = previous_vacuum_kpa(sp, c["run_index"].to_numpy(dtype=np.float64))
     sf = al.sim_features
     sim_speed = float(np.nanmedian(sf["lift_speed_mm_s"])) if al.sim_has_traces else np.nan
     real_speed = c["lift_speed_mm_s"].to_numpy(dtype=np.float64) if al.real_has_traces else np.full(n, np.nan)
@@ -135,10 +136,13 @@ def _bic(chi2: float, k: int, n: int) -> float:
 
 
 def _trend_z(al: Aligned, resid: np.ndarray, sigma: np.ndarray) -> float:
-    """Significance of a monotonic trend of the normalised residuals with run order (e.g. wear)."""
+    """Significance of a trend of the residuals with run order (e.g. wear): the larger of a rank
+    correlation of the normalised residuals and the within-setpoint run-order test."""
     run = al.cycles["run_index"].to_numpy()
     rho, p = spearmanr(run, resid / sigma)
-    return 0.0 if not np.isfinite(p) else p_to_z(float(p) / 2.0) * (1.0 if np.isfinite(rho) else 0.0)
+    rank = 0.0 if not np.isfinite(p) else p_to_z(float(p) / 2.0) * (1.0 if np.isfinite(rho) else 0.0)
+    within = next(s for s in cycle_signals(al, resid) if s.feature == "peak_force_run_order").significance
+    return max(rank, within)
 
 
 def _structure_z(al: Aligned, pred: np.ndarray) -> float:
@@ -154,23 +158,43 @@ def _structure_z(al: Aligned, pred: np.ndarray) -> float:
         excluded_setpoints_kpa=al.excluded_setpoints_kpa,
         repeat_std_n=al.repeat_std_n,
     )
-    return summary_signal(sub).significance
+    history = next(s for s in cycle_signals(al, c["residual_n"].to_numpy()) if s.feature == "peak_force_history")
+    return max(summary_signal(sub).significance, history.significance)
 
 
-def _cv_rmse(
-    cand: Candidate, ctx: ModelContext, y: np.ndarray, sigma: np.ndarray, x0: np.ndarray, groups: np.ndarray
-) -> float:
-    """Leave-one-group-out prediction RMSE (groups: setpoints, then repeats)."""
+def _cv_errors(
+    cand: Candidate,
+    ctx: ModelContext,
+    y: np.ndarray,
+    sigma: np.ndarray,
+    x0: np.ndarray,
+    groups: np.ndarray,
+    measured: bool,
+) -> np.ndarray:
+    """Leave-one-group-out prediction errors (groups: setpoints, then repeats); measured parameters
+    (from the traces, not from the force) are kept."""
     err = np.empty_like(y)
     for gval in np.unique(groups):
         test = groups == gval
         train = ~test
-        if train.sum() <= len(cand.params) or cand.fitted_from_traces:
+        if train.sum() <= len(cand.params) or measured:
             th = x0
         else:
             th, _, _ = _fit_one(cand, ctx.subset(train), y[train], sigma[train], starts=[x0])
         err[test] = cand.predict(th, ctx.subset(test)) - y[test]
-    return float(np.sqrt(np.mean(err**2)))
+    return err
+
+
+def _offset_from_traces(al: Aligned) -> tuple[float, float]:
+    """Gauge offset from the vented reading (phase 2, at ambient) of the recording minus the simulation's."""
+    c = al.cycles
+    if "vented_pressure_kpa" not in c or c["vented_pressure_kpa"].notna().sum() < 3:
+        return float("nan"), float("nan")
+    v = c["vented_pressure_kpa"].dropna().to_numpy()
+    ref = 0.0
+    if al.sim_has_traces and al.sim_features["vented_pressure_kpa"].notna().any():
+        ref = float(np.nanmedian(al.sim_features["vented_pressure_kpa"]))
+    return float(np.median(v) - ref), float(1.2533 * np.std(v, ddof=1) / np.sqrt(v.size))
 
 
 def _leak_rate_from_traces(al: Aligned) -> tuple[float, float]:
@@ -181,7 +205,30 @@ def _leak_rate_from_traces(al: Aligned) -> tuple[float, float]:
         return float("nan"), float("nan")
     rate = np.log(c.loc[ok, "pressure_lift_start_kpa"] / c.loc[ok, "pressure_at_peak_kpa"]) / c.loc[ok, "t_lift_peak_s"]
     r = rate.to_numpy()
+    # the pump makes up a small leak: only cycles that lose vacuum show the rate (an apparent, lower bound)
+    losing = (c.loc[ok, "pressure_drop_kpa"] > LEAK_VISIBLE_KPA).to_numpy()
+    if losing.sum() >= 3:
+        r = r[losing]
     return float(np.median(r)), float(1.2533 * np.std(r, ddof=1) / np.sqrt(r.size))
+
+
+def _drift_from_traces(al: Aligned) -> tuple[float, float]:
+    """Load-cell drift rate from the pre-contact force slope after the tare (phases 2-3), recording minus sim."""
+    c = al.cycles
+    if "pre_force_slope_n_per_s" not in c or c["pre_force_slope_n_per_s"].notna().sum() < 3:
+        return float("nan"), float("nan")
+    v = c["pre_force_slope_n_per_s"].dropna().to_numpy()
+    ref = 0.0
+    if al.sim_has_traces and al.sim_features["pre_force_slope_n_per_s"].notna().any():
+        ref = float(np.nanmedian(al.sim_features["pre_force_slope_n_per_s"]))
+    return float(np.median(v) - ref), float(1.2533 * np.std(v, ddof=1) / np.sqrt(v.size))
+
+
+TRACE_ESTIMATES = {
+    "pressure_leak": _leak_rate_from_traces,
+    "pressure_offset": _offset_from_traces,
+    "load_cell_drift": _drift_from_traces,
+}
 
 
 def fit_candidates(al: Aligned, signals: list[Signal]) -> tuple[CandidateFit, dict[str, CandidateFit]]:
@@ -205,6 +252,7 @@ def fit_candidates(al: Aligned, signals: list[Signal]) -> tuple[CandidateFit, di
         base,
     )
     none_fit.cv_rmse = none_fit.rmse_n
+    none_fit.cv_score = float(np.sqrt(np.mean(((base - y) / sig_f) ** 2)))
     none_fit.trend_z = _trend_z(al, y - base, sig_f)
     none_fit.structure_z = signals[0].significance
     fits: dict[str, CandidateFit] = {}
@@ -230,9 +278,14 @@ def fit_candidates(al: Aligned, signals: list[Signal]) -> tuple[CandidateFit, di
             f.extra_bic_gain = _bic(chi_none, 0, n) - f.bic
             fits[cand.name] = f
             continue
-        if cand.fitted_from_traces:
-            rate, rate_se = _leak_rate_from_traces(al)
-            x, se = np.array([rate]), np.array([rate_se])
+        measured = False
+        estimate = TRACE_ESTIMATES.get(cand.name)
+        if estimate is not None and al.real_has_traces:
+            val, val_se = estimate(al)
+            lo, hi = cand.bounds
+            measured = bool(np.isfinite(val))
+        if measured:
+            x, se = np.clip(np.array([val]), lo, hi), np.array([val_se])
             pred = cand.predict(x, ctx)
             chi = float(np.sum(((pred - y) / sig_f) ** 2))
         else:
@@ -245,10 +298,11 @@ def fit_candidates(al: Aligned, signals: list[Signal]) -> tuple[CandidateFit, di
             se,
             float(np.sum(resid**2)),
             chi,
-            _bic(chi, len(x), n),
+            _bic(chi, 0 if measured else len(x), n),
             float(np.sqrt(np.mean(resid**2))),
             "peak_force_n",
             pred,
+            measured=measured,
         )
         f.signature_ok = all(s in detected for s in cand.trace_signals if s != "lift_speed_mm_s") or not (
             al.real_has_traces
@@ -261,9 +315,9 @@ def fit_candidates(al: Aligned, signals: list[Signal]) -> tuple[CandidateFit, di
     rep_groups = al.cycles["repeat"].to_numpy() % 3
     for f in ranked[:CV_TOP]:
         cand = next(c for c in CANDIDATES if c.name == f.name)
-        f.cv_rmse = 0.5 * (
-            _cv_rmse(cand, ctx, y, sig_f, f.values, sp_groups) + _cv_rmse(cand, ctx, y, sig_f, f.values, rep_groups)
-        )
+        errs = [_cv_errors(cand, ctx, y, sig_f, f.values, g, f.measured) for g in (sp_groups, rep_groups)]
+        f.cv_rmse = float(np.mean([np.sqrt(np.mean(e**2)) for e in errs]))
+        f.cv_score = float(np.mean([np.sqrt(np.mean((e / sig_f) ** 2)) for e in errs]))
         f.structure_z = _structure_z(al, f.prediction)
         f.trend_z = _trend_z(al, y - f.prediction, sig_f)
     return none_fit, fits
@@ -285,7 +339,7 @@ def diagnose(al: Aligned, signals: list[Signal]) -> Diagnosis:
         )
         return Diagnosis("none", None, fits, none_fit, reasons, alts[:3])
     trace_only = [f for f in fits.values() if f.observable != "peak_force_n"]
-    if trace_only and not summary.detected:
+    if trace_only and not any(s.force_level for s in detected):
         best = max(trace_only, key=lambda f: f.extra_bic_gain)
         reasons.append(f"trace-level signal {best.observable} explained by {best.name}")
         return Diagnosis(best.name, best, fits, none_fit, reasons, alts[:3])
@@ -306,10 +360,16 @@ def diagnose(al: Aligned, signals: list[Signal]) -> Diagnosis:
     gain = none_fit.bic - best.bic
     ok = True
     backed = best in trace_backed
-    if gain < (-BIC_AMBIGUOUS if backed else BIC_MIN_GAIN):
+    need = -BIC_AMBIGUOUS if backed else BIC_MIN_GAIN
+    if best.measured:
+        # a parameter measured on the traces is not fitted to the force: the force need only agree with it
+        # within its noise (3 sigma of the chi-square change the correction can make by chance)
+        shift = (best.prediction - none_fit.prediction) / cycle_sigma(al, "peak_force_n")
+        need = -max(BIC_AMBIGUOUS, 3.0 * 2.0 * float(np.sqrt(np.sum(shift**2))))
+    if gain < need:
         ok = False
-        reasons.append(f"best candidate {best.name} improves BIC by only {gain:.1f} (< {BIC_MIN_GAIN:g})")
-    if np.isfinite(best.cv_rmse) and best.cv_rmse >= none_fit.cv_rmse * (1.05 if backed else 1.0):
+        reasons.append(f"best candidate {best.name} improves BIC by only {gain:.1f} (< {need:g})")
+    if np.isfinite(best.cv_score) and best.cv_score >= none_fit.cv_score * (1.05 if backed else 1.0):
         ok = False
         reasons.append(f"{best.name} does not predict held-out setpoints/repeats better than the simulation")
     if np.isfinite(best.structure_z) and best.structure_z >= STRUCTURE_Z:

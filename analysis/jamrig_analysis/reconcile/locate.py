@@ -14,6 +14,14 @@ Z_CAP = 40.0
 POINT_Z = 3.0
 SUMMARY_ALPHA_Z = 3.0
 TRACE_ALPHA_Z = 5.0
+CYCLE_ALPHA_Z = 3.5
+VENTED_KPA = 0.5
+LOOK_WEIGHTS = {"omnibus": 0.25, "gain": 0.5, "trend": 0.25}  # shares of the peak-force false-alarm budget
+# cycle-level peak-force tests (within-setpoint deviations against the cycle order), not trace features
+CYCLE_FEATURES: dict[str, str] = {
+    "peak_force_history": "previous cycle's vacuum",
+    "peak_force_run_order": "run order",
+}
 
 # feature -> (signal name, phase, absolute reference when the sim has no traces, resolution floor)
 TRACE_FEATURES: dict[str, tuple[str, int, float | None, float]] = {
@@ -21,7 +29,7 @@ TRACE_FEATURES: dict[str, tuple[str, int, float | None, float]] = {
     "vented_pressure_kpa": ("pressure_kpa", 2, 0.0, 0.05),
     "pre_force_slope_n_per_s": ("force_n", 3, 0.0, 2e-4),
     "post_release_force_n": ("force_n", 6, 0.0, 2e-3),
-    "grip_stiffness_n_per_mm": ("force_n", 6, None, 0.01),
+    "grip_stiffness_n_per_mm": ("force_n", 6, None, 0.03),  # ~1 % of a grip: slope resolution at 50 Hz
     "release_displacement_mm": ("position_mm", 6, None, 0.01),
     "lift_speed_mm_s": ("position_mm", 6, None, 0.005),
 }
@@ -47,7 +55,14 @@ class Signal:
         """Significant at this signal's threshold (operating conditions never count as a mismatch)."""
         if self.feature in INFORMATIONAL:
             return False
+        if self.feature in CYCLE_FEATURES:
+            return self.significance >= CYCLE_ALPHA_Z
         return self.significance >= (SUMMARY_ALPHA_Z if self.feature == "peak_force_n" else TRACE_ALPHA_Z)
+
+    @property
+    def force_level(self) -> bool:
+        """A peak-force signal (per setpoint or per cycle) rather than a trace feature."""
+        return self.feature == "peak_force_n" or self.feature in CYCLE_FEATURES
 
 
 def p_to_z(p: float) -> float:
@@ -63,11 +78,62 @@ def _combine_t(t: np.ndarray, dof: np.ndarray) -> tuple[float, np.ndarray]:
     return p_to_z(float(sps.chi2.sf(chi2, z.size))), z
 
 
+def _two_sided_z(z: float) -> float:
+    return p_to_z(float(2.0 * sps.norm.sf(abs(z))))
+
+
+def combined_significance(
+    sp: np.ndarray, r: np.ndarray, cov: np.ndarray, grip_n: np.ndarray
+) -> tuple[float, dict[str, float]]:
+    """Overall significance of per-setpoint mean residuals r with covariance cov (recording + sim curve).
+
+    Three looks, combined by a weighted Bonferroni correction (LOOK_WEIGHTS): the omnibus chi-square
+    r' cov^-1 r, and the generalised-least-squares score tests of two one-parameter deviations, a gain of the
+    simulated grip grip_n (any multiplicative factor of the force law: friction, rate, suction, wear - the
+    most common mismatch, hence the largest share of the false-alarm budget) and a gain that changes
+    linearly with vacuum. The score tests are exactly N(0, 1) without a mismatch and catch a deviation spread
+    over many setpoints that the omnibus test dilutes. The full covariance matters: a fitted sim line's
+    error is shared by every setpoint.
+    """
+    k = r.size
+    try:
+        inv = np.linalg.inv(cov)
+    except np.linalg.LinAlgError:
+        inv = np.diag(1.0 / np.diag(cov))
+    chi2 = float(r @ inv @ r)
+    p_omni = float(sps.chi2.sf(chi2, k))
+    looks = {"omnibus": p_omni}
+    parts = {"omnibus": p_to_z(p_omni), "gain": 0.0, "trend": 0.0}
+    gripping = (sp > VENTED_KPA).astype(np.float64)
+    templates = {"gain": grip_n * gripping}
+    c = sp - sp.mean()
+    if k >= 3 and np.sum(c**2) > 0:
+        templates["trend"] = grip_n * gripping * c
+    for name, tmpl in templates.items():
+        info = float(tmpl @ inv @ tmpl)
+        if info <= 0:
+            continue
+        zc = float(tmpl @ inv @ r / np.sqrt(info))
+        parts[name] = zc
+        looks[name] = float(2.0 * sps.norm.sf(abs(zc)))
+    p = min(1.0, min(v / LOOK_WEIGHTS[k] for k, v in looks.items()))
+    return p_to_z(p), parts
+
+
 def _range(sp: np.ndarray, z: np.ndarray) -> list[float] | None:
+    """Vacuum range of the mismatch: the contiguous run of setpoints around the worst one that deviate
+    (|z| >= POINT_Z) in the same direction."""
     hit = np.abs(z) >= POINT_Z
     if not hit.any():
         return None
-    return [float(sp[hit].min()), float(sp[hit].max())]
+    worst = int(np.argmax(np.abs(z)))
+    same = hit & (np.sign(z) == np.sign(z[worst]))
+    lo = hi = worst
+    while lo > 0 and same[lo - 1]:
+        lo -= 1
+    while hi < z.size - 1 and same[hi + 1]:
+        hi += 1
+    return [float(sp[lo]), float(sp[hi])]
 
 
 def summary_signal(al: Aligned) -> Signal:
@@ -81,14 +147,17 @@ def summary_signal(al: Aligned) -> Signal:
     s = np.where(np.isfinite(s) & (n > 1), s, pooled)
     noise_floor = float(np.nanmedian(c["noise_n"])) if c["noise_n"].notna().any() else 0.0
     s = np.maximum(s, max(noise_floor, 1e-6))
-    sem_sim = al.curve.sem_at(mean_res.index.to_numpy())
-    sim_n = np.interp(mean_res.index.to_numpy(), al.curve.setpoints_kpa, al.curve.count.astype(float))
-    v_real, v_sim = s**2 / n, sem_sim**2
-    se = np.sqrt(v_real + v_sim)
-    dof = (v_real + v_sim) ** 2 / (v_real**2 / np.maximum(n - 1, 1) + v_sim**2 / np.maximum(sim_n - 1, 1) + 1e-300)
-    t = mean_res.to_numpy() / se
-    sig, z = _combine_t(t, dof)
     sp = mean_res.index.to_numpy()
+    cov_sim = al.curve.cov_at(sp)
+    v_real, v_sim = s**2 / n, np.diag(cov_sim)
+    se = np.sqrt(v_real + v_sim)
+    sim_dof = al.curve.dof_at(sp)
+    dof = (v_real + v_sim) ** 2 / (v_real**2 / np.maximum(n - 1, 1) + v_sim**2 / np.maximum(sim_dof, 1) + 1e-300)
+    t = mean_res.to_numpy() / se
+    _, z = _combine_t(t, dof)
+    # Gaussianised residuals (t -> normal score per setpoint) with the full covariance
+    grip = np.maximum(al.curve.force_n(sp) - al.curve.no_grip_n, 0.0)
+    sig, parts = combined_significance(sp, z * se, np.diag(v_real) + cov_sim, grip)
     table = pd.DataFrame({"setpoint_kpa": sp, "mean_residual_n": mean_res.to_numpy(), "se_n": se, "z": z})
     c2 = c.assign(dev=c["residual_n"] - g["residual_n"].transform("mean"))
     rep = c2.groupby("repeat")["dev"].agg(["mean", "count"])
@@ -98,9 +167,70 @@ def summary_signal(al: Aligned) -> Signal:
     worst = int(np.argmax(np.abs(z)))
     desc = (
         f"peak force differs from the simulation by {mean_res.iloc[worst]:+.3g} N at {sp[worst]:g} kPa "
-        f"({z[worst]:+.1f} sigma of the recording's repeat scatter); overall {sig:.1f} sigma"
+        f"({z[worst]:+.1f} sigma of the recording's repeat scatter); overall {sig:.1f} sigma "
+        f"(gain score {parts['gain']:+.1f}, gain trend in vacuum {parts['trend']:+.1f})"
     )
     return Signal("peak_force_n", "peak_force_n", sig, rng, 6, repeats, desc, table)
+
+
+def previous_vacuum_kpa(setpoint_kpa: np.ndarray, run_index: np.ndarray) -> np.ndarray:
+    """Setpoint of the previous cycle that applied vacuum (run order); a vented (0 kPa) cycle forms no
+    grip and leaves the packing alone. The first cycle gets its own setpoint."""
+    sp = np.asarray(setpoint_kpa, dtype=np.float64)
+    order = np.argsort(np.asarray(run_index, dtype=np.float64), kind="stable")
+    prev = sp.copy()
+    last = np.nan
+    for i in order:
+        prev[i] = sp[i] if np.isnan(last) else last
+        if sp[i] > VENTED_KPA:
+            last = sp[i]
+    return prev
+
+
+def within_setpoint_z(cycles: pd.DataFrame, residual: np.ndarray, covariate: np.ndarray) -> tuple[float, float]:
+    """Correlation of within-setpoint standardised residuals with a within-setpoint-centred covariate.
+
+    Returns (signed z, slope in residual sigma per covariate unit). Vented setpoints are left out. Under
+    no cycle-level effect the standardised deviations are exchangeable within each setpoint.
+    """
+    df = pd.DataFrame({"sp": cycles["setpoint_kpa"].to_numpy(), "r": residual, "x": covariate})
+    df = df[df["sp"] > VENTED_KPA]
+    g = df.groupby("sp")
+    sd = g["r"].transform(lambda v: v.std(ddof=1))
+    keep = (g["r"].transform("count") >= 3) & (sd > 0) & np.isfinite(sd)
+    df, sd = df[keep], sd[keep]
+    if len(df) < 6:
+        return 0.0, 0.0
+    g = df.groupby("sp")
+    u = (df["r"] - g["r"].transform("mean")) / sd
+    x = df["x"] - g["x"].transform("mean")
+    sxx = float(np.sum(x**2))
+    if sxx <= 0:
+        return 0.0, 0.0
+    r = float(np.sum(u * x) / np.sqrt(sxx * np.sum(u**2)))
+    dof = max(len(df) - g.ngroups - 1, 1)
+    t = r * np.sqrt(dof / max(1.0 - r**2, 1e-12))
+    z = float(sps.norm.isf(np.clip(sps.t.sf(abs(t), dof), 1e-300, 0.5))) * np.sign(t)
+    return z, float(np.sum(u * x) / sxx)
+
+
+def cycle_signals(al: Aligned, residual: np.ndarray | None = None) -> list[Signal]:
+    """Peak force against the cycle order: the previous cycle's vacuum (packing memory) and run order (wear)."""
+    c = al.cycles
+    res = (c["peak_force_n"] - c["sim_force_n"]).to_numpy() if residual is None else residual
+    sp = c["setpoint_kpa"].to_numpy(dtype=np.float64)
+    run = c["run_index"].to_numpy(dtype=np.float64)
+    out = []
+    for feature, cov in (("peak_force_history", previous_vacuum_kpa(sp, run)), ("peak_force_run_order", run)):
+        z, slope = within_setpoint_z(c, res, cov)
+        sig = _two_sided_z(z)
+        tab = pd.DataFrame({"z": [z], "slope_sigma_per_unit": [slope]})
+        desc = (
+            f"within-setpoint peak-force deviations correlate with the {CYCLE_FEATURES[feature]} "
+            f"({z:+.1f} sigma, {slope:+.3g} repeat-sigma per unit)"
+        )
+        out.append(Signal(feature, "peak_force_n", sig, None, 6, None, desc, tab))
+    return out
 
 
 def trace_signal(al: Aligned, feature: str) -> Signal | None:
@@ -152,7 +282,7 @@ def trace_signal(al: Aligned, feature: str) -> Signal | None:
 
 def locate(al: Aligned) -> list[Signal]:
     """All signals (summary first, then trace features), each with its significance in sigma."""
-    out = [summary_signal(al)]
+    out = [summary_signal(al), *cycle_signals(al)]
     if al.real_has_traces:
         for feat in TRACE_FEATURES:
             s = trace_signal(al, feat)
