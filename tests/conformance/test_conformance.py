@@ -376,3 +376,26 @@ def test_telemetry_max_rate_no_gaps(connect) -> None:
     moved = [s.position_steps for s in samples]
     assert max(moved) >= 1190 and any(s.flags & m.Flag.MOVING for s in samples)
     assert p.status().samples_dropped == 0
+
+
+def test_move_after_travel_shrunk(connect) -> None:
+    """Difference "travel_limit_outside_approach": DEVICE.md names travel_limit only for the approach;
+    the firmware also faults when the step counter is outside [-1 mm, travel] during any move."""
+    rig = connect()
+    p = rig.probe
+    p.ack(m.Home())
+    p.wait_status(lambda st: st.state == m.State.IDLE, 10.0)
+    p.ack(m.Move(target_um=5000, speed_um_s=10000))
+    p.wait_status(lambda st: st.state == m.State.IDLE, 10.0)
+    p.ack(m.SetConfig(config=default_config(travel_um=3000)))  # the carriage now stands beyond the travel
+    since = len(p.got.events)
+    p.ack(m.Move(target_um=2000, speed_um_s=10000))  # a target inside the new travel
+    p.pump(0.5)
+    st = p.wait_status(lambda s: s.state != m.State.BUSY, 10.0)
+    faults = [fr.message for fr in p.got.events[since:] if isinstance(fr.message, m.Fault)]
+    if rig.firmware:
+        assert st.state == m.State.FAULTED and st.fault == F.TRAVEL_LIMIT, st
+        assert faults and faults[0].value_a == 2000 and faults[0].value_b == 1200, faults
+        assert_safe(st)
+    else:
+        assert st.state == m.State.IDLE and st.position_steps == 800 and not faults, (st, faults)

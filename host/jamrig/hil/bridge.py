@@ -85,7 +85,7 @@ class Bridge:
         self._last_vent_cycle = 0
         self._last_safe_cycle = 0
         self._buf = bytearray()
-        self.sampled_peak: dict[int, float] = {}  # grip index -> largest true force at an HX711 conversion
+        self.sampled_peak: dict[int, float] = {}  # grip -> largest true force at an HX711 conversion since it formed
 
     # ------------------------------------------------------------------------------------------
     def sensors(self) -> bytes:
@@ -97,7 +97,7 @@ class Bridge:
         conv = pl.take_conversion()
         if conv is not None:
             inputs |= IN_CONVERSION
-            if pl.gripped:
+            if pl.grips:  # from the grip's forming to the next one, its release step included
                 i = len(pl.grips) - 1
                 self.sampled_peak[i] = max(self.sampled_peak.get(i, float("-inf")), pl.force_n)
         return SENSORS.pack(mv, inputs, 0, conv if conv is not None else 0)
