@@ -78,12 +78,13 @@ def test_smoke_campaign_hil_peaks_match_plant(tmp_path: Path, built: Built) -> N
     grips = dev.grips
     assert len(grips) == 4 and all(g["released"] for g in grips)
     for c, g in zip(cycles, grips, strict=True):
-        # The recorded peak (from the telemetry) and the firmware's CYCLE_RESULT peak agree, and both
-        # are the plant's true force at the HX711's conversions within the load cell's noise.
-        assert abs(c.peak_force_n - c.firmware_peak_force_n) < 1e-9, c
-        assert abs(c.peak_force_n - g["peak_force_sampled_n"]) < 5 * NOISE_N, (c.peak_force_n, g)
-        # ... and the holding force at release, less what the force rises between two conversions.
+        # The firmware's CYCLE_RESULT peak is the plant's true force at the HX711's conversions within
+        # the load cell's noise; the recording's peak (analysis.peaks on the 100 Hz telemetry) and the
+        # holding force at release also allow for what the force rises between two conversions.
         rise = 4.0 * 1.0 / 80.0  # grip stiffness N/mm x lift mm/s / HX711 Hz
+        truth = g["peak_force_sampled_n"]
+        assert abs(c.firmware_peak_force_n - truth) < 5 * NOISE_N, (c.firmware_peak_force_n, g)
+        assert abs(c.peak_force_n - truth) < 5 * NOISE_N + rise, (c.peak_force_n, g)
         assert abs(c.peak_force_n - g["hold_terms"]["force_n"]) < 5 * NOISE_N + rise, (c.peak_force_n, g)
     assert dev.stats()["speed"] > 0.3
 
