@@ -25,7 +25,8 @@ lint: setup
 # Each component adds its native build and test targets in its own fragment.
 TEST_TARGETS :=
 include tests/cpp/cpp.mk
--include firmware/firmware.mk
+include firmware/firmware.mk
+include tests/hil/hil.mk
 
 pytest: setup
 	$(VENV)/bin/pytest -q

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from jamrig import __version__
+from jamrig.backends import BACKENDS
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
@@ -215,8 +216,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def backend_args(sp: argparse.ArgumentParser) -> None:
-        sp.add_argument("--backend", choices=["sim", "serial"], default="sim",
-                        help="sim: simulated rig over a pty; serial: a real device on --port")
+        sp.add_argument("--backend", choices=list(BACKENDS), default="sim",
+                        help="sim: simulated rig over a pty; serial: a real device on --port; "
+                             "hil: the real firmware in simavr against the simulated rig's physics")
         sp.add_argument("--port", help="serial port (e.g. /dev/ttyACM0) or pyserial URL")
         sp.add_argument("--baud", type=int, default=115200, help="baud rate (default 115200)")
 

@@ -74,11 +74,6 @@ DIFFERENCES = {
         "wall clock", "device clock",
         "the simulated device measures the host's silence on the wall clock, the firmware on its own "
         "micros(); equal in real time, different when the emulator runs faster or slower than real time"),
-    "travel_limit_outside_approach": Difference(
-        "moves", "fault travel_limit",
-        "a MOVE that starts beyond a shrunk travel: the firmware faults travel_limit whenever the step counter "
-        "is outside [-1 mm, travel] during a move (faults.cpp); DEVICE.md lists travel_limit only for the approach "
-        "phase, and the simulated device follows it. OPEN: DEVICE.md or the firmware must change"),
     "vacuum_resolution": Difference(
         "gauge in Pa (80 Pa noise)", "10-bit ADC of the sensor voltage (~127 Pa per code, 4-sample mean)",
         "the firmware reads the vacuum through the ADC, so its vacuum_pa is quantised"),

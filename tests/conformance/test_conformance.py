@@ -379,8 +379,8 @@ def test_telemetry_max_rate_no_gaps(connect) -> None:
 
 
 def test_move_after_travel_shrunk(connect) -> None:
-    """Difference "travel_limit_outside_approach": DEVICE.md names travel_limit only for the approach;
-    the firmware also faults when the step counter is outside [-1 mm, travel] during any move."""
+    """DEVICE.md: travel_limit when the position is outside [-1 mm, travel] during a move, here a
+    travel shrunk below the carriage; both backends fault and go to the safe state."""
     rig = connect()
     p = rig.probe
     p.ack(m.Home())
@@ -393,9 +393,6 @@ def test_move_after_travel_shrunk(connect) -> None:
     p.pump(0.5)
     st = p.wait_status(lambda s: s.state != m.State.BUSY, 10.0)
     faults = [fr.message for fr in p.got.events[since:] if isinstance(fr.message, m.Fault)]
-    if rig.firmware:
-        assert st.state == m.State.FAULTED and st.fault == F.TRAVEL_LIMIT, st
-        assert faults and faults[0].value_a == 2000 and faults[0].value_b == 1200, faults
-        assert_safe(st)
-    else:
-        assert st.state == m.State.IDLE and st.position_steps == 800 and not faults, (st, faults)
+    assert st.state == m.State.FAULTED and st.fault == F.TRAVEL_LIMIT, st
+    assert faults and faults[0].value_a == 2000 and faults[0].value_b == 1200, faults
+    assert_safe(st)

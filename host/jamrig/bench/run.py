@@ -14,6 +14,7 @@ from jamrig.bench.figure import Figure
 GROUPS = {
     "jamrig.bench.wire_size": "wire bytes per sample vs Firmata and MAVLink v2",
     "jamrig.bench.firmware_size": "Uno flash and static RAM",
+    "jamrig.hil.bench": "firmware in simavr: safety timings, emulator speed, HIL smoke campaign",
     "jamrig.bench.host_speed": "host link decode rate, CPU at line rate, HDF5 write rate",
     "jamrig.bench.sim_speed": "simulated rig speed on the smoke campaign",
     "jamrig.bench.analysis_speed": "peak extraction, reconcile, reconcile-bench",

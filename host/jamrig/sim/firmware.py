@@ -298,6 +298,9 @@ class SimFirmware:
     def _um_to_steps(self, um: int) -> int:
         return round(um * self.config.steps_per_mm / 1000)
 
+    def _travel_steps(self) -> int:
+        return self._um_to_steps(self.config.travel_um)
+
     def _start_task(self, gen: Generator[None, None, None], state: int) -> None:
         self.task = gen
         self.state = state
@@ -366,6 +369,10 @@ class SimFirmware:
         elif (self.limit and self.motion.active and not self.homing
               and self.position_steps > LIMIT_ALLOWANCE_MM * cfg.steps_per_mm):
             self._fault(F.LIMIT_SWITCH, self.position_steps)
+        elif self.motion.active and not self.homing and not (
+                -LIMIT_ALLOWANCE_MM * cfg.steps_per_mm <= self.position_steps <= self._travel_steps()):
+            # the step counter outside the travel during a move (a bug, a lost count, a shrunk travel)
+            self._fault(F.TRAVEL_LIMIT, self.position_steps, self._travel_steps())
         elif self._new_conv and abs(self.load_counts) > cfg.load_rated_n * abs(cfg.load_counts_per_n):
             self._fault(F.OVERLOAD, self.load_counts)
         elif self.t_us - self._last_conv_us > CONVERSION_TIMEOUT_US:
