@@ -123,7 +123,12 @@ def test_pressure_leak_named_from_the_trace_when_the_force_is_within_scatter(tmp
     rig = RigParams(grain_type="matte", roughness_rms_um=0.458, scatter_rel=0.3)
     sim_c = synthesize_campaign(rig, SPS, 5, Effects(), seed=21, lift_speed_mm_s=2.0)
     real_c = synthesize_campaign(
-        rig, SPS, 9, Effects(pressure_leak=E.PressureLeak(leak_rate_per_s=0.5)), seed=22, lift_speed_mm_s=1.0,
+        rig,
+        SPS,
+        9,
+        Effects(pressure_leak=E.PressureLeak(leak_rate_per_s=0.5)),
+        seed=22,
+        lift_speed_mm_s=1.0,
         order="random",
     )
     rep = reconcile_data(from_frames("sim", traces=sim_c.traces), from_frames("real", traces=real_c.traces), tmp_path)

@@ -9,6 +9,7 @@ import pandas as pd
 from scipy import stats as sps
 
 from jamrig_analysis.io import CampaignData
+from jamrig_analysis.reconcile.leak import SUM_COLUMNS, cycle_sums, hold_pressure_kpa
 from jamrig_analysis.stats import pooled_repeat_std_n
 
 FEATURE_COLUMNS: tuple[str, ...] = (
@@ -18,12 +19,15 @@ FEATURE_COLUMNS: tuple[str, ...] = (
     "pressure_lift_start_kpa",
     "pressure_at_peak_kpa",
     "pressure_drop_kpa",
+    "pressure_hold_kpa",
+    "vacuum_loss_kpa",
     "vented_pressure_kpa",
     "pre_force_slope_n_per_s",
     "post_release_force_n",
     "release_displacement_mm",
     "stiffness_n_per_mm",
     "grip_stiffness_n_per_mm",
+    *SUM_COLUMNS,
 )
 GRIPPED_NOISE_MULTIPLE = 20.0
 EDGE_SAMPLES = 3
@@ -72,6 +76,8 @@ def trace_features(data: CampaignData) -> pd.DataFrame:
         gripped = fpk > GRIPPED_NOISE_MULTIPLE * max(noise, 1e-6)
         rise = lift[(lift <= k) & (f[lift] > 0.1 * fpk) & (f[lift] < 0.9 * fpk)] if gripped else lift[:0]
         k_grip = float(np.polyfit(x[lift[0]] - x[rise], f[rise], 1)[0]) if rise.size >= 5 else np.nan
+        ambient = float(np.median(p[vented])) if vented.any() else np.nan
+        hold = hold_pressure_kpa(t, p, ph)
         rows.append(
             {
                 "setpoint_kpa": float(sp),
@@ -82,12 +88,15 @@ def trace_features(data: CampaignData) -> pd.DataFrame:
                 "pressure_lift_start_kpa": p_start,
                 "pressure_at_peak_kpa": p_peak,
                 "pressure_drop_kpa": p_start - p_peak,
-                "vented_pressure_kpa": float(np.median(p[vented])) if vented.any() else np.nan,
+                "pressure_hold_kpa": hold,
+                "vacuum_loss_kpa": hold - p_peak,
+                "vented_pressure_kpa": ambient,
                 "pre_force_slope_n_per_s": slope,
                 "post_release_force_n": post,
                 "release_displacement_mm": rel if gripped else np.nan,
                 "stiffness_n_per_mm": fpk / rel if rel > 1e-9 and gripped else np.nan,
                 "grip_stiffness_n_per_mm": k_grip,
+                **cycle_sums(t, p, ph, k, ambient),
             }
         )
     feat = pd.DataFrame(rows)

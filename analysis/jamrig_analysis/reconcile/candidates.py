@@ -124,11 +124,16 @@ def _seal_suction(th: np.ndarray, ctx: ModelContext) -> np.ndarray:
 
 
 def _pressure_leak(th: np.ndarray, ctx: ModelContext) -> np.ndarray:
+    """Sim force at the vacuum left at the peak: the setpoint minus the loss measured on the trace (regulated
+    hold of phase 5 minus the reading at the peak); a cycle without that measurement decays at the leak rate
+    with no pump make-up (an upper bound of its loss)."""
     (leak_rate_per_s,) = th
-    measured = ctx.extra.get("pressure_drop_kpa")
-    if measured is not None and np.all(np.isfinite(measured)):
-        return _sim(ctx, np.maximum(ctx.pressure_kpa - measured, 0.0))
-    return _sim(ctx, ctx.pressure_kpa * np.exp(-leak_rate_per_s * ctx.t_lift_peak_s))
+    unpumped = ctx.pressure_kpa * np.exp(-leak_rate_per_s * ctx.t_lift_peak_s)
+    measured = ctx.extra.get("vacuum_loss_kpa")
+    if measured is None:
+        return _sim(ctx, unpumped)
+    ok = np.isfinite(measured)
+    return _sim(ctx, np.where(ok, np.maximum(ctx.pressure_kpa - np.where(ok, measured, 0.0), 0.0), unpumped))
 
 
 def true_vacuum_kpa(setpoint_kpa: np.ndarray, offset_kpa: float) -> np.ndarray:
@@ -198,7 +203,16 @@ CANDIDATES: tuple[Candidate, ...] = (
             "is lower than the setpoint"
         ),
         signature="pressure decays during phase 6; force deficit grows with vacuum and with time to the peak",
-        params=(Param("leak_rate_per_s", "1/s", 0.0, 5.0, (0.02, 0.2, 1.0), "relative vacuum loss rate in the lift"),),
+        params=(
+            Param(
+                "leak_rate_per_s",
+                "1/s",
+                0.0,
+                5.0,
+                (0.02, 0.2, 1.0),
+                "extra vacuum decay rate of the bag in the lift (phase-6 decay rate minus the pump-down rate)",
+            ),
+        ),
         predict=_pressure_leak,
         needs_real_traces=True,
         trace_signals=("pressure_drop_kpa",),

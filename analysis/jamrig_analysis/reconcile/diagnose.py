@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from dataclasses import dataclass, field
 
@@ -9,8 +10,9 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.stats import spearmanr
 
-from jamrig_analysis.reconcile.align import Aligned
+from jamrig_analysis.reconcile.align import VENTED_KPA, Aligned, SimCurve
 from jamrig_analysis.reconcile.candidates import CANDIDATES, Candidate, ModelContext
+from jamrig_analysis.reconcile.leak import leak_rate_from_sums
 from jamrig_analysis.reconcile.locate import Signal, cycle_signals, p_to_z, previous_vacuum_kpa, summary_signal
 
 BIC_MIN_GAIN = 10.0
@@ -19,6 +21,7 @@ STRUCTURE_Z = 3.5
 TREND_Z = 3.5
 CV_TOP = 3
 LEAK_VISIBLE_KPA = 0.5
+SIM_SHIFT_BOUND = 3.0  # the sim curve may move at most this many of its own standard deviations per direction
 
 
 @dataclass
@@ -44,6 +47,31 @@ class CandidateFit:
 
 
 @dataclass
+class JointFit:
+    """The chosen correction with the simulation curve re-estimated from both campaigns.
+
+    The sim curve is an estimate (a few seeds per setpoint) with covariance C = L L^T. With the effect's
+    parameters fixed at the chosen fit, the corrected model is the effect applied to S + L z, z ~ N(0, I)
+    bounded to +-SIM_SHIFT_BOUND: minimising sum(((model - y) / s_real)^2) + |z|^2 is the joint least squares
+    of the recording and the simulation's seeds (Gaussian approximation) for the simulated law. s_real is the
+    recording's own repeat scatter only: the sim curve's error is modelled by z, not added to the weights.
+    The parameters stay those of the selection fit (whose weights carry the sim curve's error per cycle):
+    refitting them with the tighter s_real weights would let the few-newton collapsed setpoints, where the
+    peak of a noisy load cell is least like the model, dominate onset and decay.
+    """
+
+    values: np.ndarray
+    stderr: np.ndarray
+    sim_shift_z: np.ndarray
+    sim_shift_n: np.ndarray
+    prediction: np.ndarray
+    rmse_n: float
+    chi2: float
+    penalty: float
+    bic: float
+
+
+@dataclass
 class Diagnosis:
     """The honest choice and everything it was based on."""
 
@@ -53,6 +81,7 @@ class Diagnosis:
     none_fit: CandidateFit
     reasons: list[str] = field(default_factory=list)
     alternatives: list[tuple[str, float]] = field(default_factory=list)
+    after: JointFit | None = None
 
 
 def build_context(al: Aligned) -> ModelContext:
@@ -71,7 +100,7 @@ def build_context(al: Aligned) -> ModelContext:
         comp = 1.0 / float(np.nanmedian(sf["grip_stiffness_n_per_mm"]))
     extra: dict[str, np.ndarray] = {}
     if al.real_has_traces:
-        extra["pressure_drop_kpa"] = c["pressure_drop_kpa"].to_numpy(dtype=np.float64)
+        extra["vacuum_loss_kpa"] = c["vacuum_loss_kpa"].to_numpy(dtype=np.float64)
     t_pk = c["t_lift_peak_s"].to_numpy(dtype=np.float64) if al.real_has_traces else np.zeros(n)
     t_tare = c["t_since_tare_s"].to_numpy(dtype=np.float64) if al.real_has_traces else np.zeros(n)
     return ModelContext(
@@ -92,8 +121,9 @@ def build_context(al: Aligned) -> ModelContext:
     )
 
 
-def cycle_sigma(al: Aligned, observable: str) -> np.ndarray:
-    """Per-cycle standard deviation of the observable: the recording's per-setpoint repeat scatter."""
+def cycle_sigma(al: Aligned, observable: str, with_sim: bool = True) -> np.ndarray:
+    """Per-cycle standard deviation of the observable: the recording's per-setpoint repeat scatter (for the
+    peak force with the sim curve's standard error added in quadrature unless with_sim is False)."""
     c = al.cycles
     g = c.groupby("setpoint_kpa")[observable]
     s = g.transform(lambda v: v.std(ddof=1) if v.count() > 1 else np.nan).to_numpy(dtype=np.float64)
@@ -102,7 +132,7 @@ def cycle_sigma(al: Aligned, observable: str) -> np.ndarray:
     if observable == "peak_force_n" and c["noise_n"].notna().any():
         floor = max(floor, float(np.nanmedian(c["noise_n"])))
     s = np.where(np.isfinite(s), s, pooled)
-    sem = al.cycles["sim_sem_n"].to_numpy() if observable == "peak_force_n" else 0.0
+    sem = al.cycles["sim_sem_n"].to_numpy() if observable == "peak_force_n" and with_sim else 0.0
     return np.sqrt(np.maximum(s, floor) ** 2 + sem**2)
 
 
@@ -197,19 +227,28 @@ def _offset_from_traces(al: Aligned) -> tuple[float, float]:
     return float(np.median(v) - ref), float(1.2533 * np.std(v, ddof=1) / np.sqrt(v.size))
 
 
-def _leak_rate_from_traces(al: Aligned) -> tuple[float, float]:
-    """Relative vacuum loss rate during the lift from the pressure traces, with its standard error."""
+def _apparent_leak_rate(al: Aligned) -> tuple[float, float]:
+    """Apparent relative vacuum loss rate ln(p_start / p_peak) / t_peak of the losing lifts: a lower bound of
+    the leak rate (the pump makes part of the leak up); used only when the pump-down cannot be fitted."""
     c = al.cycles
     ok = (c["pressure_lift_start_kpa"] > 1.0) & (c["t_lift_peak_s"] > 0) & (c["pressure_at_peak_kpa"] > 0)
     if ok.sum() < 3:
         return float("nan"), float("nan")
     rate = np.log(c.loc[ok, "pressure_lift_start_kpa"] / c.loc[ok, "pressure_at_peak_kpa"]) / c.loc[ok, "t_lift_peak_s"]
     r = rate.to_numpy()
-    # the pump makes up a small leak: only cycles that lose vacuum show the rate (an apparent, lower bound)
-    losing = (c.loc[ok, "pressure_drop_kpa"] > LEAK_VISIBLE_KPA).to_numpy()
+    losing = (c.loc[ok, "vacuum_loss_kpa"] > LEAK_VISIBLE_KPA).to_numpy()
     if losing.sum() >= 3:
         r = r[losing]
     return float(np.median(r)), float(1.2533 * np.std(r, ddof=1) / np.sqrt(r.size))
+
+
+def _leak_rate_from_traces(al: Aligned) -> tuple[float, float]:
+    """Lift leak rate from the pressure traces: the phase-6 decay rate of the losing lifts minus the phase-5
+    pump-down rate, both with the pump's drive (leak.py); the apparent loss rate when that cannot be fitted."""
+    val, se = leak_rate_from_sums(al.cycles)
+    if np.isfinite(val) and np.isfinite(se):
+        return val, max(se, 1e-6)
+    return _apparent_leak_rate(al)
 
 
 def _drift_from_traces(al: Aligned) -> tuple[float, float]:
@@ -323,7 +362,69 @@ def fit_candidates(al: Aligned, signals: list[Signal]) -> tuple[CandidateFit, di
     return none_fit, fits
 
 
+def sim_error_directions(curve: SimCurve) -> np.ndarray:
+    """L with L L^T = the sim curve's covariance (its non-degenerate eigen-directions, one column each)."""
+    cov = curve.cov_n if curve.cov_n is not None else np.diag(curve.sem_n**2)
+    lam, vec = np.linalg.eigh(0.5 * (cov + cov.T))
+    keep = lam > 1e-9 * max(float(lam.max()), 1e-300)
+    return vec[:, keep] * np.sqrt(lam[keep])
+
+
+def shifted_curve(curve: SimCurve, shift_n: np.ndarray) -> SimCurve:
+    """The sim curve with its per-setpoint means moved by shift_n (the no-grip level follows the vented mean
+    when it was taken from the simulation's vented cycles)."""
+    no_grip = curve.no_grip_n
+    vented = np.flatnonzero(curve.setpoints_kpa <= VENTED_KPA)
+    if vented.size and np.isclose(no_grip, float(np.mean(curve.mean_n[vented])), rtol=0.0, atol=1e-12):
+        no_grip = no_grip + float(np.mean(shift_n[vented]))
+    return dataclasses.replace(curve, mean_n=curve.mean_n + shift_n, no_grip_n=no_grip)
+
+
+def joint_fit(al: Aligned, cand: Candidate | None, fit: CandidateFit | None) -> JointFit:
+    """The corrected peak-force model (cand with fit's parameters; None: the simulation as is) with the sim
+    curve re-estimated jointly from the simulation's seeds and the recording (see JointFit)."""
+    ctx = build_context(al)
+    y = al.cycles["peak_force_n"].to_numpy(dtype=np.float64)
+    sig = cycle_sigma(al, "peak_force_n", with_sim=False)
+    lmat = sim_error_directions(al.curve)
+    theta = fit.values if (cand is not None and fit is not None) else np.array([])
+
+    def predict(z: np.ndarray) -> np.ndarray:
+        c = dataclasses.replace(ctx, curve=shifted_curve(al.curve, lmat @ z))
+        return c.curve.force_n(c.pressure_kpa) if cand is None else cand.predict(theta, c)
+
+    bound = np.full(lmat.shape[1], SIM_SHIFT_BOUND)
+    r = least_squares(
+        lambda z: np.concatenate([(predict(z) - y) / sig, z]), np.zeros(bound.size), bounds=(-bound, bound)
+    )
+    pred = predict(r.x)
+    chi2 = float(np.sum(((pred - y) / sig) ** 2))
+    penalty = float(r.x @ r.x)
+    k = 0 if fit is None or fit.measured else theta.size
+    return JointFit(
+        values=theta,
+        stderr=fit.stderr if fit is not None else np.array([]),
+        sim_shift_z=r.x,
+        sim_shift_n=lmat @ r.x,
+        prediction=pred,
+        rmse_n=float(np.sqrt(np.mean((pred - y) ** 2))),
+        chi2=chi2,
+        penalty=penalty,
+        bic=_bic(chi2 + penalty, k, y.size),
+    )
+
+
 def diagnose(al: Aligned, signals: list[Signal]) -> Diagnosis:
+    """Choose none / one candidate / unexplained, then refit the chosen correction with the sim's own error."""
+    dg = _choose(al, signals)
+    if dg.name not in ("none", "unexplained") and dg.chosen is not None:
+        peak = dg.chosen.observable == "peak_force_n"
+        cand = next(c for c in CANDIDATES if c.name == dg.chosen.name) if peak else None
+        dg.after = joint_fit(al, cand, dg.chosen if peak else None)
+    return dg
+
+
+def _choose(al: Aligned, signals: list[Signal]) -> Diagnosis:
     """Choose none / one candidate / unexplained from the fits, the signatures and out-of-sample checks."""
     none_fit, fits = fit_candidates(al, signals)
     summary = signals[0]

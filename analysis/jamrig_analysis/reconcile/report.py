@@ -88,9 +88,13 @@ def _effect(al: Aligned, dg: Diagnosis, signals: list[Signal]) -> dict[str, Any]
         cand = candidate(dg.name)
         assert dg.chosen is not None
         expl = cand.explanation
+        # peak-force corrections: the joint refit with the sim curve's error (values and stderr include it)
+        joint = dg.after is not None and dg.chosen.observable == "peak_force_n"
+        vals = dg.after.values if joint and dg.after is not None else dg.chosen.values
+        errs = dg.after.stderr if joint and dg.after is not None else dg.chosen.stderr
         params = {
             p.name: {"value": float(v), "stderr": float(e), "unit": p.unit, "meaning": p.meaning}
-            for p, v, e in zip(cand.params, dg.chosen.values, dg.chosen.stderr, strict=True)
+            for p, v, e in zip(cand.params, vals, errs, strict=True)
         }
     return {
         "name": dg.name,
@@ -103,11 +107,22 @@ def _effect(al: Aligned, dg: Diagnosis, signals: list[Signal]) -> dict[str, Any]
 
 
 def _fit(dg: Diagnosis) -> dict[str, Any]:
-    named = dg.chosen is not None and dg.name not in ("none", "unexplained")
-    after = dg.chosen if named and dg.chosen is not None and dg.chosen.observable == "peak_force_n" else dg.none_fit
+    before = {"rmse_n": float(dg.none_fit.rmse_n), "bic": float(dg.none_fit.bic)}
+    if dg.after is None:
+        return {"before": before, "after": dict(before)}
+    a = dg.after
     return {
-        "before": {"rmse_n": float(dg.none_fit.rmse_n), "bic": float(dg.none_fit.bic)},
-        "after": {"rmse_n": float(after.rmse_n), "bic": float(after.bic)},
+        "before": before,
+        "after": {"rmse_n": float(a.rmse_n), "bic": float(a.bic)},
+        "sim_curve_shift": {
+            "z": [float(v) for v in a.sim_shift_z],
+            "penalty_chi2": float(a.penalty),
+            "chi2_after": float(a.chi2),
+            "max_abs_shift_n": float(np.max(np.abs(a.sim_shift_n))) if a.sim_shift_n.size else 0.0,
+            "note": "the corrected model is refitted jointly with the simulation curve's own error "
+            "(z: shifts along its covariance's eigen-directions in units of their standard deviation, "
+            "bounded to +-3; the penalty |z|^2 is in the after BIC)",
+        },
     }
 
 
@@ -139,10 +154,10 @@ def build_doc(al: Aligned, signals: list[Signal], dg: Diagnosis) -> dict[str, An
 
 
 def _corrected_curve(al: Aligned, dg: Diagnosis) -> tuple[np.ndarray, np.ndarray] | None:
-    if dg.chosen is None or dg.name in ("none", "unexplained") or dg.chosen.observable != "peak_force_n":
+    if dg.after is None:
         return None
     c = al.cycles
-    mean = c.assign(pred=dg.chosen.prediction).groupby("setpoint_kpa")["pred"].mean()
+    mean = c.assign(pred=dg.after.prediction).groupby("setpoint_kpa")["pred"].mean()
     return mean.index.to_numpy(), mean.to_numpy()
 
 
@@ -180,8 +195,8 @@ def figures(al: Aligned, dg: Diagnosis, out: Path) -> dict[str, Path]:
     fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
     before = c["peak_force_n"] - dg.none_fit.prediction
     ax.scatter(c["setpoint_kpa"] - 0.6, before, s=10, color="#4c72b0", label="before (recording - sim)")
-    if corr is not None and dg.chosen is not None:
-        after = c["peak_force_n"] - dg.chosen.prediction
+    if corr is not None and dg.after is not None:
+        after = c["peak_force_n"] - dg.after.prediction
         ax.scatter(c["setpoint_kpa"] + 0.6, after, s=10, color="#c44e52", label=f"after ({dg.name})")
     ax.axhline(0, color="k", lw=0.8)
     s = c.groupby("setpoint_kpa")["peak_force_n"].std(ddof=1).reindex(sp).to_numpy()
@@ -289,6 +304,17 @@ def markdown(doc: dict[str, Any], paths: dict[str, Path]) -> str:
         f"| corrected | {f['after']['rmse_n']:.4g} | {f['after']['bic']:.1f} |",
         "",
         f"Recording repeat scatter (pooled std): {doc['repeat_scatter_n']:.4g} N.",
+        *(
+            [
+                "",
+                "The corrected model is refitted jointly with the simulation curve's own estimation error "
+                "(the simulated curve may move along its covariance, penalised by its own chi-square "
+                f"{f['sim_curve_shift']['penalty_chi2']:.2f}; largest shift "
+                f"{f['sim_curve_shift']['max_abs_shift_n']:.3g} N).",
+            ]
+            if "sim_curve_shift" in f
+            else []
+        ),
         "",
         "## Figures",
         "",
