@@ -15,10 +15,13 @@ GROUPS = {
     "jamrig.bench.wire_size": "wire bytes per sample vs Firmata and MAVLink v2",
     "jamrig.bench.firmware_size": "Uno flash and static RAM",
     "jamrig.hil.bench": "firmware in simavr: safety timings, emulator speed, HIL smoke campaign",
+    "jamrig.bench.firmware_timing": "firmware in simavr, cycle-exact: step ISR, jitter, command latency, loop period",
+    "jamrig.bench.link_efficiency": "firmware in simavr at 115200 and 1 Mbaud: link efficiency, lossless rate",
     "jamrig.bench.host_speed": "host link decode rate, CPU at line rate, HDF5 write rate",
     "jamrig.bench.sim_speed": "simulated rig speed on the smoke campaign",
     "jamrig.bench.analysis_speed": "peak extraction, reconcile, reconcile-bench",
     "jamrig.bench.gui_speed": "live view redraw rate at the maximum sample rate",
+    "jamrig.bench.dem_speed": "LIGGGHTS particle steps/s, ci and paper scales, 1 and 2 ranks",
 }
 
 

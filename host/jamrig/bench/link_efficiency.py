@@ -1,0 +1,92 @@
+"""Link efficiency for `make bench`: the firmware in simavr streaming at 115200 and 1,000,000 baud, loss counted."""
+
+from __future__ import annotations
+
+import dataclasses
+from concurrent.futures import ThreadPoolExecutor
+
+from jamrig.bench.figure import Figure, at_least
+from jamrig.hil.timing import BASE_CONFIG, F_CPU, TimingRun, at_s, build_timing, firmware_elf, frame, run_timing
+from jamrig.protocol import messages as m
+
+BAUDS = (115200, 1_000_000)
+EMULATED_S = 180.0  # the issue asks for 10 emulated minutes; see the figure note
+SAMPLE_BYTES = len(m.Sample(t_us=0, position_steps=0, vacuum_pa=0, load_counts=0, phase=0, flags=0).pack())
+TARGET = 0.80
+
+
+@dataclasses.dataclass(frozen=True)
+class Stream:
+    baud: int
+    rate_hz: int
+    above_cap_nak: bool  # SET_CONFIG with twice the INFO maximum was refused
+    samples: int
+    useful_bps: float
+    wire_bps: float
+    gaps: int
+    dropped: int
+    frame_errors: int
+    window_s: float
+    byte_cycles: int
+    wall_s: float
+
+    @property
+    def lost(self) -> int:
+        return self.gaps + self.dropped + self.frame_errors
+
+
+def stream(baud: int, seconds: float | None = None) -> Stream:
+    """SET_CONFIG at twice the INFO maximum rate (expect a NAK), then at the maximum; runs `seconds` and
+    counts what the host's link layer decodes from the UART bytes between the first and last SAMPLES frame."""
+    seconds = EMULATED_S if seconds is None else seconds
+    rate = BASE_CONFIG.sample_rate_hz
+    script = [(at_s(0.05), frame(m.SetConfig(config=dataclasses.replace(BASE_CONFIG, sample_rate_hz=2 * rate)), 1)),
+              (at_s(0.10), frame(m.SetConfig(config=BASE_CONFIG), 2))]
+    run: TimingRun = run_timing(firmware_elf(baud), seconds, script, quiet=True)
+    frames = run.frames()
+    replies = {f.seq: f.message for _, f in frames if not isinstance(f.message, m.Samples)}
+    samples = [(c, f.message) for c, f in frames if isinstance(f.message, m.Samples)]
+    if len(samples) < 2:
+        raise AssertionError(f"{baud} baud: {len(samples)} SAMPLES frames")
+    gaps = 0
+    expected = None
+    for _, s in samples:
+        if expected is not None:
+            gaps += (s.first_counter - expected) % 2**32
+        expected = s.first_counter + len(s.samples)
+    t0, t1 = samples[0][0], samples[-1][0]
+    window = (t1 - t0) / F_CPU
+    n = sum(len(s.samples) for _, s in samples[1:])  # the samples that arrived inside the window
+    wire = sum(len(b) + 1 for b in run.tx.split(b"\x00")[:-1])  # everything sent, replies included
+    return Stream(baud=baud, rate_hz=rate, above_cap_nak=isinstance(replies.get(1), m.Nak), samples=n,
+                  useful_bps=n * SAMPLE_BYTES / window, wire_bps=wire / seconds, gaps=gaps,
+                  dropped=samples[-1][1].dropped_total, frame_errors=run.frame_errors(), window_s=window,
+                  byte_cycles=run.byte_cycles, wall_s=run.wall_s)
+
+
+def figures() -> list[Figure]:
+    build_timing()  # once, before the runs go in parallel
+    for baud in BAUDS:
+        firmware_elf(baud)
+    with ThreadPoolExecutor(len(BAUDS)) as pool:
+        got = list(pool.map(stream, BAUDS))
+    out: list[Figure] = []
+    for s in got:
+        line = s.baud / 10
+        actual = F_CPU / s.byte_cycles
+        out.append(Figure(
+            f"link efficiency at {s.baud} baud", s.useful_bps / line, "useful B/s / (baud/10)",
+            "target 0.80", TARGET, ">= 0.80", met=at_least(s.useful_bps / line, TARGET),
+            note=f"{s.samples} samples x {SAMPLE_BYTES} B in {s.window_s:.1f} emulated s at {s.rate_hz} Hz = "
+                 f"{s.useful_bps:.0f} B/s of {line:.0f}; wire {s.wire_bps:.0f} B/s, framing efficiency "
+                 f"{s.useful_bps / s.wire_bps:.3f}; the UART runs at {actual:.0f} B/s (UBRR0 rounding); the rate "
+                 f"is the firmware's INFO max_sample_rate_hz at every baud rate ({2 * s.rate_hz} Hz NAKed: "
+                 f"{s.above_cap_nak})"))
+    for s in got:
+        out.append(Figure(
+            f"max sample rate with zero loss at {s.baud} baud", float(s.rate_hz if s.lost == 0 else 0), "Hz",
+            "INFO max_sample_rate_hz", float(s.rate_hz), "zero loss", met=s.lost == 0,
+            note=f"{s.window_s:.1f} emulated s measured ({s.wall_s:.0f} s wall), not the 10 minutes asked: the "
+                 f"emulator runs below real time here and `make bench` must stay under 20 min; gaps {s.gaps}, "
+                 f"dropped_total {s.dropped}, frame errors {s.frame_errors}; higher rates are NAKed by SET_CONFIG"))
+    return out
