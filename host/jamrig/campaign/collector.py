@@ -113,12 +113,15 @@ class CycleCollector:
             last_rx = time.monotonic()
             self._handle(item, cycle_id, raw)
             if raw.result is None and raw.idle_after >= 3:
-                raw.result_lost = True
-                raw.events.append({"kind": "cycle_result_lost"})
                 try:
                     st = status()
                 except LinkError as exc:
                     raise CycleInterrupted("interrupted", f"link lost: {exc}") from exc
+                if st.state in (m.State.CYCLE, m.State.BUSY):  # not over after all: keep collecting
+                    raw.idle_after = 0
+                    continue
+                raw.result_lost = True
+                raw.events.append({"kind": "cycle_result_lost", "state": int(st.state)})
                 if st.state == m.State.FAULTED:
                     fault = m.FaultCode(st.fault).name.lower()
                     raise CycleInterrupted("faulted", f"device fault: {fault}", fault)

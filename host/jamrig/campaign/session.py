@@ -19,7 +19,7 @@ from jamrig.campaign.config import Campaign, parse_campaign
 from jamrig.campaign.control import RunControl
 from jamrig.campaign.plan import PlannedCycle, plan_to_json
 from jamrig.device import Device, DeviceInfo
-from jamrig.link import Link, LinkError
+from jamrig.link import Link, LinkError, NakError
 from jamrig.link.faults import FaultSpec, FaultyPort
 from jamrig.protocol import messages as m
 from jamrig.recording import CycleData, RecordingWriter, RunMeta
@@ -193,10 +193,12 @@ class Session:
             self.writer.begin_journal(index, setpoint_kpa, repeat, started)
         collector.drain()
         try:
-            self.device.run_cycle(params)
+            self._start_cycle(params)
             collector.collect(params.cycle_id, raw, self.device.abort, self.device.status)
         except (CycleInterrupted, LinkError) as exc:
-            if isinstance(exc, LinkError):
+            if isinstance(exc, NakError):
+                exc = CycleInterrupted("interrupted", str(exc))
+            elif isinstance(exc, LinkError):
                 exc = CycleInterrupted("interrupted", f"link lost: {exc}")
             self.device.safe_state()
             cycle = self._make_cycle(raw, index, setpoint_kpa, repeat, started, exc.status, exc.fault)
@@ -210,6 +212,18 @@ class Session:
         if self.writer is not None:
             self.writer.add_cycle(cycle, self.link.stats.snapshot())
         return cycle
+
+    def _start_cycle(self, params: m.CycleParams, idle_timeout_s: float = 15.0) -> None:
+        """RUN_CYCLE; a device still finishing something (NAK busy) gets time to become idle once."""
+        try:
+            self.device.run_cycle(params)
+        except NakError as exc:
+            if exc.code != m.NakCode.BUSY:
+                raise
+            st = self.device.wait_idle(idle_timeout_s)
+            if st.state != m.State.IDLE:
+                raise
+            self.device.run_cycle(params)
 
     def _journal_rows(self, rows: list) -> None:
         if self.writer is not None:
