@@ -116,7 +116,7 @@ def figures() -> list[Figure]:
             best = max(best, rate)
     figs.append(Figure("max step rate with period jitter <= 2 %", best, "steps/s", "target 20 kHz", 20_000,
                        ">= 20 kHz", met=at_least(best, 20_000),
-                       note="cruise of each move, jitter = max |period - median| / median of STEP rising edges: "
+                       note="cruise of each move, jitter = max abs(period - median) / median of STEP rising edges: "
                             + "; ".join(parts) + "; the firmware clamps step rates at 20 kHz (kMaxStepRate)"))
     lat = latencies(run, frames, cmds)
     allv = lat["set_vacuum"] + lat["vent"]
