@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from jamrig.hil.probe import Probe
+from jamrig.link.probe import Probe
 from jamrig.protocol import messages as m
 from jamrig.sim import RigParams
 

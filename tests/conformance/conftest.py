@@ -11,7 +11,7 @@ from conf_helpers import ALL_BACKENDS, BOARD_SKIP, RIG, Rig, default_config
 
 from jamrig.hil import HilDevice, ensure_built
 from jamrig.hil.build import Built
-from jamrig.hil.probe import Probe
+from jamrig.link.probe import Probe
 from jamrig.protocol import messages as m
 from jamrig.sim import Effects, SimDevice
 

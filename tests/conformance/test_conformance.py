@@ -9,7 +9,7 @@ import pytest
 from cobs import cobs
 from conf_helpers import DIFFERENCES, INJECTING, Rig, default_config, short_cycle
 
-from jamrig.hil.probe import is_safe, raw_frame
+from jamrig.link.probe import is_safe, raw_frame
 from jamrig.protocol import messages as m
 from jamrig.protocol.frame import encode_frame
 

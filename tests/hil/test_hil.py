@@ -9,8 +9,8 @@ import pytest
 
 from jamrig.hil import HilDevice, ensure_built
 from jamrig.hil.build import Built
-from jamrig.hil.probe import Probe
 from jamrig.hil.safety import abort_to_vent, heartbeat_to_safe, over_vacuum_to_vent
+from jamrig.link.probe import Probe
 from jamrig.protocol import messages as m
 from jamrig.recording import read_recording
 from jamrig.sim import RigParams

@@ -9,8 +9,8 @@ from pathlib import Path
 from jamrig.bench.figure import Figure, at_most
 from jamrig.hil.build import REPO, ensure_built
 from jamrig.hil.device import HilDevice
-from jamrig.hil.probe import Probe
 from jamrig.hil.safety import abort_to_vent, heartbeat_to_safe, over_vacuum_to_vent
+from jamrig.link.probe import Probe
 from jamrig.sim import RigParams
 
 SMOKE = REPO / "tests" / "hil" / "smoke-hil.toml"

@@ -6,7 +6,7 @@ import time
 from dataclasses import dataclass
 
 from jamrig.hil.device import TICK_CYCLES, HilDevice
-from jamrig.hil.probe import Probe
+from jamrig.link.probe import Probe
 from jamrig.protocol import messages as m
 
 CYCLES_PER_MS = TICK_CYCLES  # 16 MHz

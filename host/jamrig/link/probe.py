@@ -1,4 +1,4 @@
-"""Probe: a raw protocol client (own sequence numbers, raw frames) for conformance tests and safety timings."""
+"""Probe: a raw protocol client (own sequence numbers, raw frames) for conformance, device and timing tests."""
 
 from __future__ import annotations
 
