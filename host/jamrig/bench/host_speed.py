@@ -54,8 +54,7 @@ def decode_figures() -> list[Figure]:
     rate = n / t
     limit = line_frame_rate(MAX_BAUD, frame_bytes)
     return [Figure("host frames decoded per second (SAMPLES, 6 per frame)", rate, "frame/s",
-                   f"100 x the line's frame rate at {MAX_BAUD} baud", 100 * limit, ">= 100 x line rate",
-                   ratio=rate / limit, met=at_least(rate, 100 * limit),
+                   f"the line's frame rate at {MAX_BAUD} baud", limit, ">= 100 x", met=at_least(rate, 100 * limit),
                    note=f"line carries {limit:.0f} frames/s of {frame_bytes} B")]
 
 
@@ -122,10 +121,10 @@ def hdf5_figure() -> Figure:
 
         t = median_time_s(write, repeats=5)
     rate = n / t
-    target = 100 * MAX_SAMPLE_RATE_HZ
     return Figure("samples written to HDF5 per second", rate, "sample/s",
-                  f"100 x the maximum sample rate ({MAX_SAMPLE_RATE_HZ} Hz)", target, ">= 100 x max rate",
-                  met=at_least(rate, target), note="one cycle of 200k samples, atomic copy-and-replace")
+                  f"the maximum sample rate ({MAX_SAMPLE_RATE_HZ} Hz)", MAX_SAMPLE_RATE_HZ, ">= 100 x",
+                  met=at_least(rate, 100 * MAX_SAMPLE_RATE_HZ),
+                  note="one cycle of 200k samples, atomic copy-and-replace")
 
 
 def figures() -> list[Figure]:
