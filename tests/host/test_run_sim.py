@@ -198,3 +198,13 @@ def test_scripted_bisect_example_finds_the_collapse(tmp_path: Path) -> None:
     assert 40.0 < collapse_kpa < 70.0  # membrane stretch with onset 45 kPa
     rec = read_recording(out)
     assert len(rec.complete()) == len(rec.cycles) >= 6
+
+
+def test_campaign_checked_against_the_device_limits_before_anything_moves(tmp_path: Path) -> None:
+    from jamrig.campaign import CampaignError
+
+    c = parse_campaign(quick("[20.0]", 1).replace("sample_rate_hz = 100", "sample_rate_hz = 900"))
+    out = tmp_path / "limits.h5"
+    with pytest.raises(CampaignError, match=r"sample_rate_hz = 900: above the device's maximum"):
+        run_campaign(c, out, backend="sim")
+    assert not out.exists()

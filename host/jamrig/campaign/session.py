@@ -15,7 +15,7 @@ import serial
 from jamrig import __version__
 from jamrig.backends import Backend, open_backend
 from jamrig.campaign.collector import Calib, CycleCollector, CycleInterrupted, RawCycle, rows_to_traces
-from jamrig.campaign.config import Campaign, parse_campaign
+from jamrig.campaign.config import Campaign, CampaignError, parse_campaign
 from jamrig.campaign.control import RunControl
 from jamrig.campaign.plan import PlannedCycle, plan_to_json
 from jamrig.device import Device, DeviceInfo
@@ -76,6 +76,24 @@ def cycle_params(c: Campaign, setpoint_kpa: float, cycle_id: int, opts: CycleOpt
     )
 
 
+def check_device_limits(campaign: Campaign, info: DeviceInfo) -> None:
+    """The campaign against the limits the handshake reported, before anything moves."""
+    where = f"campaign for this device ({info.device_kind} {info.firmware_version})"
+    errors = []
+    try:
+        parse_campaign(campaign.source_text, where, device_max_vacuum_kpa=info.max_vacuum_kpa)
+    except CampaignError as exc:
+        errors += exc.errors
+    if campaign.motion.approach_travel_mm > info.travel_mm:
+        errors.append(f"motion.approach_travel_mm = {campaign.motion.approach_travel_mm:g}: beyond the device's "
+                      f"travel, allowed 0 to {info.travel_mm:g} mm")
+    if campaign.acquisition.sample_rate_hz > info.max_sample_rate_hz:
+        errors.append(f"acquisition.sample_rate_hz = {campaign.acquisition.sample_rate_hz}: above the device's "
+                      f"maximum, allowed 1 to {info.max_sample_rate_hz} Hz")
+    if errors:
+        raise CampaignError(where, errors)
+
+
 class Session:
     """A connected, configured device. Use as a context manager; `close()` leaves the rig safe.
 
@@ -120,7 +138,7 @@ class Session:
             be.close()
             raise
         try:
-            s.handshake()
+            check_device_limits(campaign, s.handshake())
             s.configure()
         except Exception:
             s.close()
@@ -135,7 +153,7 @@ class Session:
         assert self.info is not None
         cfg = device_config(self.campaign, sample_rate_hz)
         if cfg.sample_rate_hz > self.info.max_sample_rate_hz:
-            raise ValueError(f"acquisition.sample_rate_hz = {cfg.sample_rate_hz}: above the device maximum of "
+            raise ValueError(f"sample rate {cfg.sample_rate_hz} Hz: above the device maximum of "
                              f"{self.info.max_sample_rate_hz} Hz")
         st = self.device.status()
         if st.state == m.State.FAULTED:
