@@ -79,13 +79,13 @@ int main(int argc, char** argv) {
   flags &= ~AVR_UART_FLAG_STDIO;
   avr_ioctl(g, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
   avr_irq_register_notify(avr_io_getirq(g, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT), on_tx, NULL);
-  avr_irq_register_notify(avr_io_getirq(g, AVR_IOCTL_IOPORT_GETIRQ('D'), 2), on_step, NULL);
+  avr_irq_register_notify(avr_io_getirq(g, AVR_IOCTL_IOPORT_GETIRQ('B'), 1), on_step, NULL);  // STEP = OC1A
   avr_irq_register_notify(avr_io_getirq(g, AVR_IOCTL_IOPORT_GETIRQ('D'), 3), on_dir, NULL);
   avr_irq_register_notify(avr_io_getirq(g, AVR_IOCTL_IOPORT_GETIRQ('D'), 6), on_sck, NULL);
   avr_irq_register_notify(avr_io_getirq(g, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_OUT_TRIGGER), on_adc_start, NULL);
   avr_raise_irq(avr_io_getirq(g, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC0), 4600);
   set_input('B', 0, 1);  // switch open
-  set_input('B', 1, 0);  // e-stop closed (not pressed)
+  set_input('D', 2, 0);  // e-stop not pressed (D2)
   set_input('D', 5, 0);  // HX711 ready
   int next = 4;
   uint64_t t_next = 16000000ULL / 10, end = (uint64_t)(seconds * 16e6);

@@ -11,10 +11,10 @@
 #define JAMRIG_PIN_UART_TX_PORT D
 #define JAMRIG_PIN_UART_TX_BIT 1
 #define JAMRIG_PIN_UART_TX_ACTIVE_LOW 0
-// D2: stepper driver STEP: one rising edge per microstep (pulse >= 1 us)
-#define JAMRIG_PIN_STEP_PORT D
-#define JAMRIG_PIN_STEP_BIT 2
-#define JAMRIG_PIN_STEP_ACTIVE_LOW 0
+// D2: e-stop, normally closed to GND: high = pressed or wire broken (read only with -DJAMRIG_ESTOP)
+#define JAMRIG_PIN_ESTOP_PORT D
+#define JAMRIG_PIN_ESTOP_BIT 2
+#define JAMRIG_PIN_ESTOP_ACTIVE_LOW 0
 // D3: stepper driver DIR: high = down (position increases), low = up towards the top switch
 #define JAMRIG_PIN_DIR_PORT D
 #define JAMRIG_PIN_DIR_BIT 3
@@ -39,10 +39,10 @@
 #define JAMRIG_PIN_LIMIT_TOP_PORT B
 #define JAMRIG_PIN_LIMIT_TOP_BIT 0
 #define JAMRIG_PIN_LIMIT_TOP_ACTIVE_LOW 1
-// D9: e-stop, normally closed to GND: high = pressed or wire broken (read only with -DJAMRIG_ESTOP)
-#define JAMRIG_PIN_ESTOP_PORT B
-#define JAMRIG_PIN_ESTOP_BIT 1
-#define JAMRIG_PIN_ESTOP_ACTIVE_LOW 0
+// D9: stepper driver STEP on OC1A: Timer1's compare output, one 2.5 us pulse per microstep (edges from the timer hardware, not from software)
+#define JAMRIG_PIN_STEP_PORT B
+#define JAMRIG_PIN_STEP_BIT 1
+#define JAMRIG_PIN_STEP_ACTIVE_LOW 0
 // D10: vacuum pump MOSFET gate: high = pump on
 #define JAMRIG_PIN_PUMP_PORT B
 #define JAMRIG_PIN_PUMP_BIT 2

@@ -117,7 +117,9 @@ def figures() -> list[Figure]:
     figs.append(Figure("max step rate with period jitter <= 2 %", best, "steps/s", "target 20 kHz", 20_000,
                        ">= 20 kHz", met=at_least(best, 20_000),
                        note="cruise of each move, jitter = max abs(period - median) / median of STEP rising edges: "
-                            + "; ".join(parts) + "; the firmware clamps step rates at 20 kHz (kMaxStepRate)"))
+                            + "; ".join(parts) + "; STEP is Timer1's OC1A output (CTC, set/clear on compare), "
+                            "the interrupt only reloads periods; "
+                            "the firmware clamps step rates at 20 kHz (kMaxStepRate)"))
     lat = latencies(run, frames, cmds)
     allv = lat["set_vacuum"] + lat["vent"]
     worst_us = max(allv) / 16
@@ -136,6 +138,8 @@ def figures() -> list[Figure]:
     worst = max(periods) / 16
     figs.append(Figure("control-loop period (worst)", worst, "us (emulated)", "500 Hz sample period", 2000.0, "",
                        met=at_most(worst, 2000.0),
-                       note="the longest pass-to-pass time in the same window (a pass that frames a SAMPLES batch); "
+                       note="the longest pass-to-pass time in the same window (a pass that frames a SAMPLES batch, "
+                            "while 20 kHz steps take "
+                            "two compare interrupts each); "
                             "must stay below the sample period for a lossless schedule"))
     return figs

@@ -34,14 +34,14 @@ DEFINE_FIFO(uint16_t, uart_fifo);
 #define RX_BUF 4096u
 
 // Pin map (hardware/pins.toml, firmware/src/board/board_gen.h).
-#define PD_STEP 2
+#define PD_ESTOP 2   // high = active
 #define PD_DIR 3
 #define PD_ENABLE 4  // active low
 #define PD_DOUT 5    // HX711 DOUT: low = conversion ready
 #define PD_SCK 6
 #define PD_RATE 7    // high = 80 Hz
 #define PB_LIMIT 0   // low = closed
-#define PB_ESTOP 1   // high = active
+#define PB_STEP 1    // OC1A: Timer1 drives it
 #define PB_PUMP 2
 #define PB_VALVE 3
 #define PB_VENT 4    // active low: low = vent open
@@ -149,7 +149,7 @@ static void drive_input(char port, uint8_t *ext, avr_irq_t *irq, int bit, int le
   *ext = v;
   avr_ioport_external_t e;
   e.name = (unsigned long)port;
-  e.mask = port == 'B' ? (1u << PB_LIMIT) | (1u << PB_ESTOP) : (1u << PD_DOUT);
+  e.mask = port == 'B' ? (1u << PB_LIMIT) : (1u << PD_DOUT) | (1u << PD_ESTOP);
   e.value = v;
   avr_ioctl(g_avr, AVR_IOCTL_IOPORT_SET_EXTERNAL(port), &e);
   avr_raise_irq(irq, level ? 1 : 0);
@@ -181,11 +181,6 @@ static void on_portd(struct avr_irq_t *irq, uint32_t value, void *param) {
   (void)param;
   int v = value & 1;
   switch (irq->irq) {
-    case PD_STEP:
-      if (v && (g_outputs & OUT_MOTOR_ENABLED)) {
-        g_steps += (g_outputs & OUT_DIR_DOWN) ? 1 : -1;
-      }
-      break;
     case PD_DIR: set_output(OUT_DIR_DOWN, v); break;
     case PD_ENABLE: set_output(OUT_MOTOR_ENABLED, !v); break;
     case PD_RATE: set_output(OUT_HX711_FAST, v); break;
@@ -217,6 +212,11 @@ static void on_portb(struct avr_irq_t *irq, uint32_t value, void *param) {
   (void)param;
   int v = value & 1;
   switch (irq->irq) {
+    case PB_STEP:
+      if (v && (g_outputs & OUT_MOTOR_ENABLED)) {
+        g_steps += (g_outputs & OUT_DIR_DOWN) ? 1 : -1;
+      }
+      break;
     case PB_PUMP: set_output(OUT_PUMP, v); break;
     case PB_VALVE: set_output(OUT_VALVE, v); break;
     case PB_VENT: set_output(OUT_VENT_OPEN, !v); break;
@@ -341,15 +341,15 @@ int main(int argc, char **argv) {
   avr_ioctl(g_avr, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
   avr_irq_register_notify(avr_io_getirq(g_avr, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT), on_uart_out, NULL);
 
-  const int pd_pins[] = {PD_STEP, PD_DIR, PD_ENABLE, PD_SCK, PD_RATE};
+  const int pd_pins[] = {PD_DIR, PD_ENABLE, PD_SCK, PD_RATE};
   for (size_t i = 0; i < sizeof pd_pins / sizeof pd_pins[0]; ++i)
     avr_irq_register_notify(avr_io_getirq(g_avr, AVR_IOCTL_IOPORT_GETIRQ('D'), pd_pins[i]), on_portd, NULL);
-  const int pb_pins[] = {PB_PUMP, PB_VALVE, PB_VENT, PB_LED};
+  const int pb_pins[] = {PB_STEP, PB_PUMP, PB_VALVE, PB_VENT, PB_LED};
   for (size_t i = 0; i < sizeof pb_pins / sizeof pb_pins[0]; ++i)
     avr_irq_register_notify(avr_io_getirq(g_avr, AVR_IOCTL_IOPORT_GETIRQ('B'), pb_pins[i]), on_portb, NULL);
   g_dout_irq = avr_io_getirq(g_avr, AVR_IOCTL_IOPORT_GETIRQ('D'), PD_DOUT);
   g_limit_irq = avr_io_getirq(g_avr, AVR_IOCTL_IOPORT_GETIRQ('B'), PB_LIMIT);
-  g_estop_irq = avr_io_getirq(g_avr, AVR_IOCTL_IOPORT_GETIRQ('B'), PB_ESTOP);
+  g_estop_irq = avr_io_getirq(g_avr, AVR_IOCTL_IOPORT_GETIRQ('D'), PD_ESTOP);
   g_adc_irq = avr_io_getirq(g_avr, AVR_IOCTL_ADC_GETIRQ, ADC_VACUUM);
   // Power-up levels of the board: vent open (valve de-energised), driver disabled by its pull-up.
   g_outputs = OUT_VENT_OPEN;
@@ -366,7 +366,7 @@ int main(int argc, char **argv) {
     // simavr scales by 1023 / Vref; the real ADC by 1024 / Vref: pre-scale so the codes match.
     avr_raise_irq(g_adc_irq, (uint32_t)((s.vacuum_mv * 1024u + 511u) / 1023u));
     drive_input('B', &g_portb_ext, g_limit_irq, PB_LIMIT, (s.inputs & IN_LIMIT_CLOSED) ? 0 : 1);
-    drive_input('B', &g_portb_ext, g_estop_irq, PB_ESTOP, (s.inputs & IN_ESTOP) ? 1 : 0);
+    drive_input('D', &g_portd_ext, g_estop_irq, PD_ESTOP, (s.inputs & IN_ESTOP) ? 1 : 0);
     if (s.inputs & IN_CONVERSION) {
       uint32_t v = (uint32_t)s.conversion & 0xFFFFFFu;
       if (g_hx_pulses > 0) {

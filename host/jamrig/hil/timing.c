@@ -6,7 +6,7 @@
 // bytes arrive one per byte time (10 bits per byte at the firmware's UBRR0, as on the chip).
 // The AVR runs one instruction per avr_run(), so every figure is in exact emulated cycles (16 MHz):
 //   EVENTS_OUT lines  "D cycle"          last byte (0x00) of a host frame finished arriving
-//                     "S cycle"          STEP (PD2) rising edge
+//                     "S cycle"          STEP (PB1 = OC1A) rising edge
 //                     "I vec entry dur"  an interrupt: vector taken at `entry`, `dur` cycles to its reti
 //                     "W cycle"          a control-loop pass (the main loop's one `wdr`)
 //                     "P pin level cyc"  pump (B2) / vent (B4, low = open) pin changes
@@ -202,14 +202,14 @@ int main(int argc, char **argv) {
   uint32_t flags = 0;
   avr_ioctl(g, AVR_IOCTL_UART_SET_FLAGS('0'), &flags);
   avr_irq_register_notify(avr_io_getirq(g, AVR_IOCTL_UART_GETIRQ('0'), UART_IRQ_OUTPUT), on_tx, NULL);
-  avr_irq_register_notify(avr_io_getirq(g, AVR_IOCTL_IOPORT_GETIRQ('D'), 2), on_step, NULL);
+  avr_irq_register_notify(avr_io_getirq(g, AVR_IOCTL_IOPORT_GETIRQ('B'), 1), on_step, NULL);  // STEP = OC1A
   avr_irq_register_notify(avr_io_getirq(g, AVR_IOCTL_IOPORT_GETIRQ('D'), 3), on_dir, NULL);
   avr_irq_register_notify(avr_io_getirq(g, AVR_IOCTL_IOPORT_GETIRQ('D'), 6), on_sck, NULL);
   avr_irq_register_notify(avr_io_getirq(g, AVR_IOCTL_IOPORT_GETIRQ('B'), 2), on_portb, NULL);
   avr_irq_register_notify(avr_io_getirq(g, AVR_IOCTL_IOPORT_GETIRQ('B'), 4), on_portb, NULL);
   avr_raise_irq(avr_io_getirq(g, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC0), (4600u * 1024u + 511u) / 1023u);
   set_input('B', 0, 1);  // switch open
-  set_input('B', 1, 0);  // e-stop not pressed
+  set_input('D', 2, 0);  // e-stop not pressed (D2)
   set_input('D', 5, 0);  // HX711 ready
   avr_cycle_timer_register(g, g_byte_cycles, feed_rx, NULL);
 
