@@ -69,7 +69,7 @@ DIFFERENCES = {
     "build_flags_estop": Difference(
         0b010, 0,
         "INFO.build_flags bit 1 (e-stop input fitted): the simulated device has it, the default Uno build "
-        "(without -DJAMRIG_ESTOP) does not read D9, so an e-stop faults the simulated device only"),
+        "(without -DJAMRIG_ESTOP) does not read D2, so an e-stop faults the simulated device only"),
     "heartbeat_clock": Difference(
         "wall clock", "device clock",
         "the simulated device measures the host's silence on the wall clock, the firmware on its own "
