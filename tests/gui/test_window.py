@@ -99,8 +99,11 @@ def test_smoke_campaign_runs_to_the_end_with_a_screenshot_mid_campaign(qtbot, wi
 
 def test_abort_reaches_the_safe_state_at_once(qtbot, window: MainWindow, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
     out = tmp_path / "abort.h5"
-    toml = tmp_path / "long_jam.toml"  # 3 x 10 s of jam: the abort lands in it even on the accelerated clock
-    toml.write_text(SMOKE.read_text().replace("settle_s = 2.0", "settle_s = 10.0"))
+    # 11 x 60 s of jam: the accelerated rig keeps running while the gate holds the host, and the abort
+    # must still land inside the jam on a loaded machine (it costs no test time: the abort ends it)
+    toml = tmp_path / "long_jam.toml"
+    toml.write_text(SMOKE.read_text().replace("settle_s = 2.0", "settle_s = 60.0")
+                    .replace("reapply_count = 2", "reapply_count = 10"))
     _load(qtbot, window, toml)
     window.set_out(out)
     gate = RowGate(window, lambda rows, st: st["cycle"] == 1 and st["phase"] == 5 and int(rows[-1][3]) > 15_000)
