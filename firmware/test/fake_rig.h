@@ -52,6 +52,8 @@ class FakeHal : public core::Hal {
   bool tx_blocked = false;
   int pump_starts = 0;
 
+  void sampling_pause(bool) override {}  // the tests run the sampling "interrupt" between passes
+
   // Moves the plant to time t (us): steps, vacuum, UART drain.
   void advance(uint64_t t_us) {
     uint64_t t_ns = t_us * 1000;
@@ -158,8 +160,20 @@ class Rig {
     dev.begin(hal, 0, reset_flags);
   }
 
+  // The sampling interrupt: every sample falling due before the pass at until_us, each at its own
+  // time (one due at the pass's own instant comes just after it).
+  void sample_until(uint64_t until_us) {
+    for (int guard = 0; guard < 100000; ++guard) {
+      uint32_t at = dev.next_sample_us();
+      if (int32_t(uint32_t(until_us) - at) <= 0) return;
+      if (at > hal.now_ns / 1000) hal.advance(at);
+      dev.sample_tick(at);
+      if (dev.next_sample_us() == at) return;  // sampling is off
+    }
+  }
   void poll_once() {
     t_us += poll_us;
+    sample_until(t_us);
     hal.advance(t_us);
     dev.poll(uint32_t(t_us));
     collect();

@@ -35,7 +35,8 @@ TEST(Link, HelloAnswersInfo) {
   EXPECT_EQ(i.device_kind, uint8_t(proto::DeviceKind::firmware));
   EXPECT_EQ(i.max_vacuum_pa, 85000u);
   EXPECT_EQ(i.travel_um, 100000u);
-  EXPECT_EQ(i.max_sample_rate_hz, 500);
+  EXPECT_EQ(i.max_sample_rate_hz, core::kMaxSampleRateHz);
+  EXPECT_EQ(core::kMaxSampleRateHz, 520) << "the native build is the 115200-baud one";
   EXPECT_EQ(i.samples_per_frame, 6);
   EXPECT_TRUE(r.of(proto::msg_id::LOG).empty()) << "a power-on reset is not reported";
 }
@@ -170,13 +171,26 @@ TEST(Link, MalformedFramesGetNoReplyAndAreCounted) {
   EXPECT_EQ(r.cmd(proto::Heartbeat{}).id, proto::msg_id::ACK);
 }
 
+TEST(Link, MaximumSampleRateFollowsTheBaudRate) {
+  // 93 % of baud / 10 in 123-byte frames of 6 samples, rounded down to 10 Hz.
+  EXPECT_EQ(core::kFullFrameWireBytes, 123u);
+  EXPECT_EQ(core::max_sample_rate_hz(115200), 520);
+  EXPECT_EQ(core::max_sample_rate_hz(1000000), 4530);
+  EXPECT_EQ(core::max_sample_rate_hz(9600), 40);
+  for (uint32_t baud : {9600u, 57600u, 115200u, 250000u, 500000u, 1000000u}) {
+    double line_share = core::max_sample_rate_hz(baud) * 123.0 / 6 / (baud / 10.0);
+    EXPECT_LE(line_share, 0.93) << baud;
+    EXPECT_GT(line_share, 0.85) << baud;
+  }
+}
+
 TEST(Link, DeviceMessageIdsAreUnknownCommandsBeforeLengthIsChecked) {
   Rig r;
   for (uint8_t id : {proto::msg_id::ACK, proto::msg_id::STATUS, proto::msg_id::SAMPLES, proto::msg_id::LOG}) {
     std::vector<uint8_t> f = raw_frame(id, 30, 3);  // wrong length for every one of them
     size_t from = r.frames.size();
     r.send_raw(f.data(), f.size());
-    r.run_ms(5);
+    r.run_ms(10);  // room for a SAMPLES frame (4.4 ms at 115200) ahead of the NAK
     ASSERT_EQ(r.replies(from).size(), 1u);
     proto::Nak n = nak_of(r.replies(from)[0]);
     EXPECT_EQ(n.command_id, id);
@@ -194,7 +208,7 @@ TEST(Link, WrongPayloadLengthIsBadLength) {
     std::vector<uint8_t> f = raw_frame(id, seq++, 5);
     size_t from = r.frames.size();
     r.send_raw(f.data(), f.size());
-    r.run_ms(5);
+    r.run_ms(10);  // room for a SAMPLES frame (4.4 ms at 115200) ahead of the NAK
     ASSERT_EQ(r.replies(from).size(), 1u) << int(id);
     proto::Nak n = nak_of(r.replies(from)[0]);
     EXPECT_EQ(n.command_id, id);
@@ -398,7 +412,7 @@ INSTANTIATE_TEST_SUITE_P(
                       BadField{"tolerance_small", [](proto::DeviceConfig& c) { c.pressure_tolerance_pa = 9; }},
                       BadField{"timeout_small", [](proto::DeviceConfig& c) { c.pressure_timeout_ms = 99; }},
                       BadField{"heartbeat_big", [](proto::DeviceConfig& c) { c.heartbeat_timeout_ms = 60001; }},
-                      BadField{"rate_above_info", [](proto::DeviceConfig& c) { c.sample_rate_hz = 501; }},
+                      BadField{"rate_above_info", [](proto::DeviceConfig& c) { c.sample_rate_hz = core::kMaxSampleRateHz + 1; }},
                       BadField{"counts_per_n_big", [](proto::DeviceConfig& c) { c.load_counts_per_n = 10000001; }},
                       BadField{"rated_0", [](proto::DeviceConfig& c) { c.load_rated_n = 0; }},
                       BadField{"hx711_50", [](proto::DeviceConfig& c) { c.hx711_rate_hz = 50; }},

@@ -51,6 +51,15 @@ TEST(Telemetry, BatchIsReadyWhenFullOrAfter20ms) {
   EXPECT_EQ(t.size(), 0);
 }
 
+TEST(Telemetry, ASampleNewerThanThePassIsNotOld) {
+  // The sampling interrupt may take a sample after the control pass read the clock.
+  Telemetry t{};
+  t.push(sample_at(1000));
+  EXPECT_EQ(t.batch(900), 0);
+  EXPECT_EQ(t.batch(20999), 0);
+  EXPECT_EQ(t.batch(21000), 1);
+}
+
 TEST(Telemetry, FullRingDropsNewSamplesAndSplitsBatchesAtTheGap) {
   Telemetry t{};
   for (uint32_t i = 0; i < Telemetry::kRing + 3; ++i) t.push(sample_at(i));

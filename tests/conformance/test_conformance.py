@@ -44,7 +44,7 @@ def test_handshake(connect) -> None:
     assert (info.protocol_version, info.schema_hash) == (m.PROTOCOL_VERSION, m.SCHEMA_HASH)
     assert (info.fw_major, info.fw_minor, info.fw_patch) == (0, 1, 0)
     assert (info.max_vacuum_pa, info.travel_um, info.max_sample_rate_hz, info.samples_per_frame) == (
-        85000, 100000, 500, 6)
+        85000, 100000, 520, 6)  # 520 Hz: 93 % of a 115200-baud line in full SAMPLES frames
     # Difference "device_kind": each reports what it is.
     assert info.device_kind == (m.DeviceKind.FIRMWARE if rig.firmware else m.DeviceKind.SIMULATED)
     # Difference "build_flags_estop": the simulated device has the e-stop input, the default firmware build not.
@@ -65,7 +65,7 @@ def test_configuration(connect) -> None:
     new = p.configure(sample_rate_hz=250, hx711_rate_hz=10, pressure_tolerance_pa=800, travel_um=80000)
     assert p.config() == new
     base = {k: getattr(new, k) for k in m.DeviceConfig.LIMITS}
-    for bad in (dict(hx711_rate_hz=40), dict(sample_rate_hz=501), dict(steps_per_mm=0), dict(travel_um=999),
+    for bad in (dict(hx711_rate_hz=40), dict(sample_rate_hz=521), dict(steps_per_mm=0), dict(travel_um=999),
                 dict(pressure_timeout_ms=50)):
         assert nak(p.request(m.SetConfig(config=m.DeviceConfig(**{**base, **bad})))) == m.NakCode.BAD_VALUE, bad
     assert p.config() == new  # refused configurations change nothing

@@ -39,7 +39,7 @@ def test_handshake_info(connect) -> None:
     assert (info.fw_major, info.fw_minor, info.fw_patch) == (0, 1, 0)
     assert info.device_kind == m.DeviceKind.SIMULATED
     assert (info.max_vacuum_pa, info.travel_um, info.max_sample_rate_hz, info.samples_per_frame) == (
-        85000, 100000, 500, 6)
+        85000, 100000, 520, 6)
     st = c.status()
     assert st.state == m.State.IDLE and st.fault == m.FaultCode.NONE
     assert_safe(st)  # power-up is the safe state
@@ -53,7 +53,7 @@ def test_config_set_get_and_bad_values(connect) -> None:
     got = c.request(m.GetConfig())
     assert isinstance(got, m.Config) and got.config == new
     base = {k: getattr(new, k) for k in m.DeviceConfig.LIMITS}
-    for bad in (dict(hx711_rate_hz=40), dict(sample_rate_hz=501), dict(steps_per_mm=0), dict(travel_um=999)):
+    for bad in (dict(hx711_rate_hz=40), dict(sample_rate_hz=521), dict(steps_per_mm=0), dict(travel_um=999)):
         assert nak(c.request(m.SetConfig(config=m.DeviceConfig(**{**base, **bad})))) == m.NakCode.BAD_VALUE
     info = c.request(m.Hello())
     assert isinstance(info, m.Info) and info.travel_um == new.travel_um

@@ -88,6 +88,7 @@ bool UnoHal::estop() {
 
 int16_t UnoHal::rx_byte() { return uart_read(); }
 uint16_t UnoHal::tx_free() { return uart_tx_free(); }
+void UnoHal::sampling_pause(bool pause) { clock_alarm_enable(!pause); }
 void UnoHal::tx_write(const uint8_t* data, uint16_t n) { uart_write(data, n); }
 
 }  // namespace avr

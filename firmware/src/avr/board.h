@@ -27,6 +27,7 @@ class UnoHal final : public core::Hal {
   int32_t hx711_read() override;
   bool limit_top() override;
   bool estop() override;
+  void sampling_pause(bool pause) override;
   int16_t rx_byte() override;
   uint16_t tx_free() override;
   void tx_write(const uint8_t* data, uint16_t n) override;

@@ -29,5 +29,12 @@ uint32_t micros() {
   return ((ovf << 8) | t) * 4u;
 }
 
+void clock_alarm_at(uint32_t at_us) { OCR0A = uint8_t(at_us >> 2); }
+
+void clock_alarm_enable(bool on) {
+  if (on) TIMSK0 |= _BV(OCIE0A);
+  else TIMSK0 &= uint8_t(~_BV(OCIE0A));
+}
+
 }  // namespace avr
 }  // namespace jamrig

@@ -20,10 +20,19 @@ extern "C" void __cxa_pure_virtual() {
   }
 }
 
+// The sampling interrupt: a sample when one is due, then the alarm for the next. Interrupts are
+// enabled inside it (ISR_NOBLOCK) so the step compare and the UART are not held up by a sample.
+ISR(TIMER0_COMPA_vect, ISR_NOBLOCK) {
+  g_device.sample_tick(jamrig::avr::micros());
+  jamrig::avr::clock_alarm_at(g_device.next_sample_us());
+}
+
 int main() {
   g_hal.init();
   sei();
   g_device.begin(g_hal, jamrig::avr::micros(), jamrig::avr::reset_flags());
+  jamrig::avr::clock_alarm_at(g_device.next_sample_us());
+  jamrig::avr::clock_alarm_enable(true);
   wdt_enable(WDTO_120MS);
   for (;;) {
     jamrig::avr::adc_poll();

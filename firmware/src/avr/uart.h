@@ -9,8 +9,12 @@
 namespace jamrig {
 namespace avr {
 
-constexpr uint8_t kRxSize = 128;
-constexpr uint8_t kTxSize = 144;
+// Receive: the host waits for each reply, so one command frame (SET_CONFIG, the largest, is 44
+// bytes on the wire) and some slack. Transmit: a whole SAMPLES frame (123 bytes) fits while 85
+// bytes are still going out, so at 1 Mbaud the line keeps busy for the 0.85 ms the control loop
+// takes to notice the room and frame the next batch.
+constexpr uint8_t kRxSize = 64;
+constexpr uint8_t kTxSize = 208;
 
 void uart_init();
 int16_t uart_read();  // -1 when empty

@@ -1,4 +1,4 @@
-// Compiler attributes of the core: keep the stack-hungry encode paths out of the control loop's frame.
+// Compiler attributes of the core: out-of-line encode paths, and the barrier of the sample ring.
 #pragma once
 
 // With -flto everything inlines into Device::poll, whose frame then holds every encode buffer
@@ -7,4 +7,12 @@
 #define JAMRIG_NOINLINE __attribute__((noinline))
 #else
 #define JAMRIG_NOINLINE
+#endif
+
+// Keeps the compiler from moving memory accesses across it (the sample ring's hand-over between
+// the sampling interrupt and the control loop; an 8-bit store is atomic on the AVR).
+#if defined(__GNUC__)
+#define JAMRIG_BARRIER() __asm__ __volatile__("" ::: "memory")
+#else
+#define JAMRIG_BARRIER()
 #endif

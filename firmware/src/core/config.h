@@ -11,8 +11,25 @@ constexpr uint8_t kFwMajor = 0;
 constexpr uint8_t kFwMinor = 1;
 constexpr uint8_t kFwPatch = 0;
 constexpr uint32_t kInfoMaxVacuumPa = 85000;   // largest vacuum target accepted
-constexpr uint16_t kMaxSampleRateHz = 500;     // at 115200 baud
 constexpr uint8_t kSamplesPerFrame = 6;
+
+// The serial line's baud rate (a build parameter: make firmware FW_BAUD=1000000).
+#ifndef JAMRIG_BAUD
+#define JAMRIG_BAUD 115200UL
+#endif
+// Telemetry may fill 93 % of the line (baud / 10 bytes per second); the rest stays free for
+// replies and events, which go first.
+constexpr uint32_t kTelemetryLineSharePct = 93;
+constexpr uint32_t kFullFrameWireBytes =  // a SAMPLES frame of 6: header, counters, CRC, COBS, 0x00
+    proto::kHeaderBytes + proto::Samples::kFixedSize + kSamplesPerFrame * proto::Sample::kSize +
+    proto::kCrcBytes + 2;
+// INFO max_sample_rate_hz: that share in full frames, rounded down to 10 Hz (520 Hz at 115200
+// baud, 4530 Hz at 1,000,000).
+constexpr uint16_t max_sample_rate_hz(uint32_t baud) {
+  return uint16_t(baud / 10u * kTelemetryLineSharePct * kSamplesPerFrame / (100u * kFullFrameWireBytes) /
+                  10u * 10u);
+}
+constexpr uint16_t kMaxSampleRateHz = max_sample_rate_hz(JAMRIG_BAUD);
 #ifdef JAMRIG_ESTOP
 constexpr uint16_t kBuildFlags = 1u << 1;  // INFO.build_flags bit 1: e-stop input fitted
 #else

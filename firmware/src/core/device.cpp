@@ -33,13 +33,23 @@ void Device::begin(Hal& hal, uint32_t now_us, uint8_t reset_flags) {
   apply_config();
   enter_safe();
   state_ = proto::State::idle;
+  publish_inputs();
 }
 
 void Device::apply_config() {
   travel_steps_ = um_to_steps(int32_t(cfg_.travel_um), cfg_.steps_per_mm);
   load_.configure(cfg_.load_counts_per_n, cfg_.load_rated_n);
   hal_->set_hx711_fast(cfg_.hx711_rate_hz == 80);
+  hal_->sampling_pause(true);
   telemetry_.configure(cfg_.sample_rate_hz, now_us_);
+  hal_->sampling_pause(false);
+}
+
+uint32_t Device::samples_dropped() const {
+  hal_->sampling_pause(true);
+  uint32_t n = telemetry_.dropped();
+  hal_->sampling_pause(false);
+  return n;
 }
 
 void Device::enter_safe() {
@@ -345,7 +355,7 @@ void Device::handle(const proto::GetStatus&) {
   s.load_counts = load_.counts();
   s.uptime_ms = uptime_ms_;
   s.commands_executed = executed_;
-  s.samples_dropped = telemetry_.dropped();
+  s.samples_dropped = samples_dropped();
   s.frames_bad = link_.frames_bad();
   link_.reply(*hal_, s);
 }
@@ -363,26 +373,46 @@ void Device::handle(const proto::ClearFault&) {
 // ---------------------------------------------------------------------------------------------
 // The control pass
 
-void Device::take_sample() {
-  proto::Sample s;
-  s.t_us = now_us_;
-  s.position_steps = hal_->step_position();
-  s.vacuum_pa = vacuum_pa_;
-  s.load_counts = load_.counts();
-  s.phase = uint8_t(phase());
-  s.flags = flags();
-  telemetry_.push(s);
+void Device::sample_tick(uint32_t now_us) {
+  if (!telemetry_.due(now_us)) return;
+  proto::Sample* s = telemetry_.slot();  // written in place: no copy in the interrupt
+  if (s == nullptr) return;
+  const SampleInputs& in = inputs_[inputs_at_];
+  s->t_us = now_us;
+  s->position_steps = hal_->step_position();
+  s->vacuum_pa = in.vacuum_pa;
+  s->load_counts = in.load_counts;
+  s->phase = in.phase;
+  s->flags = uint8_t(in.flags | (hal_->step_busy() ? proto::flag::moving : 0));
+  telemetry_.commit();
+}
+
+void Device::publish_inputs() {
+  uint8_t next = uint8_t(inputs_at_ ^ 1u);
+  SampleInputs& in = inputs_[next];
+  in.vacuum_pa = vacuum_pa_;
+  in.load_counts = load_.counts();
+  in.phase = uint8_t(phase());
+  in.flags = uint8_t(flags() & ~proto::flag::moving);
+  JAMRIG_BARRIER();  // the copy is complete before the interrupt may read it
+  inputs_at_ = next;
 }
 
 void Device::send_samples() {
-  proto::Samples msg;
-  if (!telemetry_.ready(now_us_, msg)) return;
-  // Header + counters + samples + CRC, plus COBS overhead and the delimiter.
-  uint16_t wire = uint16_t(proto::kHeaderBytes + 8 + proto::Sample::kSize * msg.samples_count +
-                           proto::kCrcBytes + 2);
-  if (!link_.stream_room(*hal_, wire)) return;
-  link_.stream(*hal_, msg);
-  telemetry_.pop(msg.samples_count);
+  // The ready batches the transmit queue has room for, at most two a pass (a slow pass leaves
+  // more than one; without a bound a line kept full would hold the pass here for good).
+  for (uint8_t k = 0; k < 2; ++k) {
+    uint8_t n = telemetry_.batch(now_us_);
+    if (n == 0) return;
+    // Header + counters + samples + CRC, plus COBS overhead and the delimiter.
+    uint16_t wire = uint16_t(proto::kHeaderBytes + proto::Samples::kFixedSize + proto::Sample::kSize * n +
+                             proto::kCrcBytes + 2);
+    if (!link_.stream_room(*hal_, wire)) return;
+    const proto::Sample* samples[kSamplesPerFrame];
+    for (uint8_t i = 0; i < n; ++i) samples[i] = &telemetry_.sample(i);
+    link_.stream(*hal_, telemetry_.first_counter(), telemetry_.dropped_so_far(), samples, n);
+    telemetry_.pop(n);
+  }
 }
 
 void Device::poll(uint32_t now_us) {
@@ -468,10 +498,10 @@ void Device::poll(uint32_t now_us) {
   hal_->set_vent(out_.vent);
   motion_.update(*hal_);
 
-  // Transmit (replies, events, then a ready SAMPLES batch), then this pass's sample.
+  // Transmit (replies, events, then a ready SAMPLES batch); publish what the samples report.
   link_.flush(*hal_);
   send_samples();
-  if (telemetry_.due(now_us)) take_sample();
+  publish_inputs();
 }
 
 }  // namespace core

@@ -26,6 +26,11 @@ class Device {
   void begin(Hal& hal, uint32_t now_us, uint8_t reset_flags);
   // One control pass: inputs, commands, operations, faults, outputs, telemetry, transmit.
   void poll(uint32_t now_us);
+  // Sampling, called by the sampling interrupt (on the Uno, Timer0's compare match): takes a sample
+  // when one is due, from the inputs the last control pass published and the step position now.
+  JAMRIG_NOINLINE void sample_tick(uint32_t now_us);
+  // When sample_tick() should run next.
+  uint32_t next_sample_us() const { return telemetry_.next_us(); }
 
   proto::State state() const { return state_; }
   proto::FaultCode fault() const { return fault_; }
@@ -34,7 +39,7 @@ class Device {
   const proto::DeviceConfig& config() const { return cfg_; }
   uint32_t commands_executed() const { return executed_; }
   uint16_t frames_bad() const { return link_.frames_bad(); }
-  uint32_t samples_dropped() const { return telemetry_.dropped(); }
+  uint32_t samples_dropped() const;
   int32_t vacuum_pa() const { return vacuum_pa_; }
   int32_t load_counts() const { return load_.counts(); }
   bool homed() const { return homed_; }
@@ -78,12 +83,22 @@ class Device {
   void start_move(int32_t target_steps, uint32_t speed_um_s);
   OpResult poll_op(Op op, FaultInfo& f);
   void set_vacuum_target(uint32_t pa);
-  JAMRIG_NOINLINE void take_sample();
+  void publish_inputs();
   JAMRIG_NOINLINE void send_samples();
 
   Hal* hal_;
   Link link_;
   Telemetry telemetry_;
+  // What the sampling interrupt reads: two copies, the control pass writes the one not in use
+  // and then flips `inputs_at_` (one byte, atomic), so a sample never sees half an update.
+  struct SampleInputs {
+    int32_t vacuum_pa;
+    int32_t load_counts;
+    uint8_t phase;
+    uint8_t flags;  // without `moving`, which the interrupt reads from the step generator
+  };
+  SampleInputs inputs_[2];
+  volatile uint8_t inputs_at_;
   Motion motion_;
   Homing homing_;
   LoadCell load_;

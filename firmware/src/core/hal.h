@@ -40,6 +40,10 @@ class Hal {
   virtual bool limit_top() = 0;      // true while the top switch is closed
   virtual bool estop() = 0;          // true while the emergency stop is active
 
+  // Holds back (true) or lets run (false) the sampling interrupt that calls Device::sample_tick();
+  // a sample falling due meanwhile is taken when it runs again. No-op where nothing interrupts.
+  virtual void sampling_pause(bool pause) = 0;
+
   // Serial byte queues.
   virtual int16_t rx_byte() = 0;     // next received byte, or -1
   virtual uint16_t tx_free() = 0;    // room in the transmit queue

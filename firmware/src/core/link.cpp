@@ -68,6 +68,17 @@ bool Link::stream_room(Hal& hal, uint16_t wire_bytes) const {
   return pending_ == nullptr && fifo_len_ == 0 && hal.tx_free() >= wire_bytes;
 }
 
+void Link::send_cached(Hal& hal, uint8_t n) {
+  cache_len_ = n;
+  cache_valid_ = true;
+  key_seq_ = cmd_seq_;
+  key_id_ = cmd_id_;
+  key_crc_ = cmd_crc_;
+  pending_ = cache_;
+  pending_len_ = n;
+  flush(hal);
+}
+
 void Link::queue_event(const uint8_t* wire, uint8_t n) {
   if (uint16_t(fifo_len_) + 1u + n > JAMRIG_EVENT_FIFO) {
     ++events_dropped_;

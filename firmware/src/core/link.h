@@ -40,14 +40,7 @@ class Link {
   JAMRIG_NOINLINE void reply(Hal& hal, const M& msg) {
     static_assert(proto::kHeaderBytes + M::kFixedSize + proto::kCrcBytes + 2 <= kReplyMax,
                   "reply larger than the reply cache");
-    cache_len_ = encode<M>(msg, cmd_seq_, cache_);
-    cache_valid_ = true;
-    key_seq_ = cmd_seq_;
-    key_id_ = cmd_id_;
-    key_crc_ = cmd_crc_;
-    pending_ = cache_;
-    pending_len_ = cache_len_;
-    flush(hal);
+    send_cached(hal, encode<M>(msg, cmd_seq_, cache_));
   }
 
   // Refuses the command last returned by poll(): a NAK is not cached (the command was not
@@ -67,12 +60,35 @@ class Link {
     queue_event(wire, n);
   }
 
-  // Encodes and sends a stream frame (SAMPLES, at most 6 samples) with its own running number.
-  JAMRIG_NOINLINE void stream(Hal& hal, const proto::Samples& msg) {
-    constexpr size_t kPayload = proto::Samples::kFixedSize + 6 * proto::Sample::kSize;
-    uint8_t wire[proto::kHeaderBytes + kPayload + proto::kCrcBytes + 2];
-    uint8_t n = encode<proto::Samples, kPayload>(msg, stream_seq_++, wire);
-    hal.tx_write(wire, n);
+  // Encodes and sends a SAMPLES frame of n (at most 6) samples with its own running number. The
+  // samples are framed where they lie (their memory is their wire form on the AVR and on
+  // little-endian hosts), so the frame costs one pass over its bytes.
+  JAMRIG_NOINLINE void stream(Hal& hal, uint32_t first_counter, uint32_t dropped_total,
+                              const proto::Sample* const* samples, uint8_t n) {
+    constexpr uint8_t kMax = 6;
+    proto::Samples fixed;  // the counters through the generated packer, without samples
+    fixed.first_counter = first_counter;
+    fixed.dropped_total = dropped_total;
+    fixed.samples_count = 0;
+    uint8_t counters[proto::Samples::kFixedSize];
+    proto::Piece pieces[1 + kMax];
+    pieces[0] = proto::Piece{counters, proto::pack_payload(fixed, counters)};
+    uint8_t packed[proto::memory_is_wire(static_cast<const proto::Sample*>(nullptr)) ? 1 : kMax * proto::Sample::kSize];
+    if (n > kMax) n = kMax;
+    for (uint8_t i = 0; i < n; ++i) {
+      const uint8_t* bytes;
+      if (proto::memory_is_wire(samples[i])) {
+        bytes = reinterpret_cast<const uint8_t*>(samples[i]);
+      } else {
+        proto::pack(*samples[i], packed + i * proto::Sample::kSize);
+        bytes = packed + i * proto::Sample::kSize;
+      }
+      pieces[1 + i] = proto::Piece{bytes, proto::Sample::kSize};
+    }
+    uint8_t wire[proto::kHeaderBytes + proto::Samples::kFixedSize + kMax * proto::Sample::kSize +
+                 proto::kCrcBytes + 2];
+    size_t w = proto::encode_gather(proto::Samples::kId, stream_seq_++, pieces, uint8_t(1 + n), wire);
+    hal.tx_write(wire, uint16_t(w));
   }
 
   // Frames one message into wire (room for header + kPayload + CRC + 2).
@@ -95,6 +111,9 @@ class Link {
 
  private:
   void queue_event(const uint8_t* wire, uint8_t n);
+  // The reply of n bytes just encoded into the cache: keyed to its command, then sent (the part
+  // every reply<M>() shares, out of line so that each message type costs only its encoder).
+  JAMRIG_NOINLINE void send_cached(Hal& hal, uint8_t n);
 
   proto::FrameReceiver rx_;
   static constexpr uint8_t kNakMax = uint8_t(proto::kHeaderBytes + proto::Nak::kFixedSize + proto::kCrcBytes + 2);

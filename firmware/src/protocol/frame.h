@@ -10,7 +10,7 @@ namespace jamrig {
 namespace proto {
 
 // CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final xor), a byte at a time
-// without a table (about 6 times faster on the AVR than bit by bit: a 125-byte frame in 0.15 ms).
+// from a 256-entry table (in flash on the AVR: a 121-byte SAMPLES frame in 0.17 ms).
 uint16_t crc16_ccitt_false(const uint8_t* data, size_t n, uint16_t crc = 0xFFFF);
 
 // COBS-encodes n bytes into out (room for n + n / 254 + 1); returns the encoded length.
@@ -28,22 +28,31 @@ struct FrameView {
   uint16_t crc;  // the frame's CRC (duplicate detection keys on seq, id and CRC)
 };
 
-// Frames the n payload bytes already placed at raw + kHeaderBytes (raw has room for
-// kHeaderBytes + n + kCrcBytes): writes header and CRC into raw, then COBS and the delimiter into
-// wire (room for n + kHeaderBytes + kCrcBytes + 2). Returns the wire length.
-size_t finish_frame(uint8_t* raw, size_t n, uint8_t msg_id, uint8_t seq, uint8_t* wire);
+// A run of payload bytes (a frame's payload may come in pieces: see encode_gather).
+struct Piece {
+  const uint8_t* data;
+  size_t n;
+};
+
+// Builds the wire frame (header, the pieces' bytes in order as the payload, CRC, COBS, 0x00) in
+// one pass into wire (room for the payload + kHeaderBytes + kCrcBytes + 2); returns its length.
+// The caller keeps the payload within kMaxPayload.
+size_t encode_gather(uint8_t msg_id, uint8_t seq, const Piece* pieces, uint8_t n_pieces, uint8_t* wire);
+
+// Frames n payload bytes (n <= kMaxPayload) into wire; returns the wire length.
+size_t finish_frame(const uint8_t* payload, size_t n, uint8_t msg_id, uint8_t seq, uint8_t* wire);
 
 // Builds the whole wire frame (ending in 0x00) into wire (room for kMaxWire); 0 if n > kMaxPayload.
 size_t encode_frame(uint8_t msg_id, uint8_t seq, const uint8_t* payload, size_t n, uint8_t* wire);
 
-// Packs a message straight behind the header and frames it; returns the wire length. kPayload
-// bounds the payload (the message's largest by default; a caller that knows its array or text is
-// shorter may pass less), so only this frame's bytes sit on the stack.
+// Packs a message and frames it; returns the wire length. kPayload bounds the payload (the
+// message's largest by default; a caller that knows its array or text is shorter may pass less),
+// so only this frame's bytes sit on the stack.
 template <class M, size_t kPayload = M::kMaxSize>
 size_t encode_message(const M& msg, uint8_t seq, uint8_t* wire) {
-  uint8_t raw[kHeaderBytes + kPayload + kCrcBytes];
-  size_t n = pack_payload(msg, raw + kHeaderBytes);
-  return finish_frame(raw, n, M::kId, seq, wire);
+  uint8_t payload[kPayload > 0 ? kPayload : 1];
+  size_t n = pack_payload(msg, payload);
+  return finish_frame(kPayload > 0 ? payload : nullptr, n, M::kId, seq, wire);
 }
 
 // Decodes the COBS bytes between two delimiters into buf (room for n bytes; may equal enc).

@@ -5,11 +5,17 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+#define JAMRIG_LITTLE_ENDIAN 1
+#else
+#define JAMRIG_LITTLE_ENDIAN 0
+#endif
+
 namespace jamrig {
 namespace proto {
 
 constexpr uint8_t kProtocolVersion = 1;
-constexpr uint32_t kSchemaHash = 0x25340B8DUL;
+constexpr uint32_t kSchemaHash = 0x78809F2DUL;
 constexpr size_t kHeaderBytes = 3;
 constexpr size_t kCrcBytes = 2;
 constexpr size_t kMaxPayload = 120;
@@ -179,6 +185,17 @@ inline void unpack(const uint8_t* p, Sample& v) {
   v.flags = static_cast<uint8_t>(get_u8(p + 17));
 }
 
+// True where a Sample in memory is byte for byte its 18-byte wire form.
+constexpr bool memory_is_wire(const Sample*) {
+  return JAMRIG_LITTLE_ENDIAN &&
+         offsetof(Sample, t_us) == 0 &&
+         offsetof(Sample, position_steps) == 4 &&
+         offsetof(Sample, vacuum_pa) == 8 &&
+         offsetof(Sample, load_counts) == 12 &&
+         offsetof(Sample, phase) == 16 &&
+         offsetof(Sample, flags) == 17;
+}
+
 template <class F>
 void for_each_field(const Sample& v, const char* prefix, F& f) {
   f(prefix, "t_us", int64_t(v.t_us));
@@ -239,6 +256,24 @@ inline void unpack(const uint8_t* p, DeviceConfig& v) {
   v.hx711_rate_hz = static_cast<uint8_t>(get_u8(p + 36));
 }
 
+// True where a DeviceConfig in memory is byte for byte its 37-byte wire form.
+constexpr bool memory_is_wire(const DeviceConfig*) {
+  return JAMRIG_LITTLE_ENDIAN &&
+         offsetof(DeviceConfig, steps_per_mm) == 0 &&
+         offsetof(DeviceConfig, max_speed_um_s) == 2 &&
+         offsetof(DeviceConfig, accel_um_s2) == 6 &&
+         offsetof(DeviceConfig, travel_um) == 10 &&
+         offsetof(DeviceConfig, home_speed_um_s) == 14 &&
+         offsetof(DeviceConfig, max_vacuum_pa) == 18 &&
+         offsetof(DeviceConfig, pressure_tolerance_pa) == 22 &&
+         offsetof(DeviceConfig, pressure_timeout_ms) == 24 &&
+         offsetof(DeviceConfig, heartbeat_timeout_ms) == 26 &&
+         offsetof(DeviceConfig, sample_rate_hz) == 28 &&
+         offsetof(DeviceConfig, load_counts_per_n) == 30 &&
+         offsetof(DeviceConfig, load_rated_n) == 34 &&
+         offsetof(DeviceConfig, hx711_rate_hz) == 36;
+}
+
 // True when every field is within the schema's limits.
 inline bool in_range(const DeviceConfig& v) {
   return int64_t(v.steps_per_mm) >= 1LL &&
@@ -258,7 +293,7 @@ inline bool in_range(const DeviceConfig& v) {
          int64_t(v.pressure_timeout_ms) >= 100LL &&
          int64_t(v.pressure_timeout_ms) <= 60000LL &&
          int64_t(v.heartbeat_timeout_ms) <= 60000LL &&
-         int64_t(v.sample_rate_hz) <= 1000LL &&
+         int64_t(v.sample_rate_hz) <= 10000LL &&
          int64_t(v.load_counts_per_n) >= -10000000LL &&
          int64_t(v.load_counts_per_n) <= 10000000LL &&
          int64_t(v.load_rated_n) >= 1LL &&
@@ -323,6 +358,21 @@ inline void unpack(const uint8_t* p, CycleParams& v) {
   v.conditioning_pulses = static_cast<uint8_t>(get_u8(p + 26));
   v.reapply_count = static_cast<uint8_t>(get_u8(p + 27));
   v.cycle_id = static_cast<uint16_t>(get_u16(p + 28));
+}
+
+// True where a CycleParams in memory is byte for byte its 30-byte wire form.
+constexpr bool memory_is_wire(const CycleParams*) {
+  return JAMRIG_LITTLE_ENDIAN &&
+         offsetof(CycleParams, target_vacuum_pa) == 0 &&
+         offsetof(CycleParams, down_speed_um_s) == 4 &&
+         offsetof(CycleParams, lift_speed_um_s) == 8 &&
+         offsetof(CycleParams, contact_depth_um) == 12 &&
+         offsetof(CycleParams, lift_travel_um) == 16 &&
+         offsetof(CycleParams, settle_ms) == 20 &&
+         offsetof(CycleParams, conditioning_pa) == 22 &&
+         offsetof(CycleParams, conditioning_pulses) == 26 &&
+         offsetof(CycleParams, reapply_count) == 27 &&
+         offsetof(CycleParams, cycle_id) == 28;
 }
 
 // True when every field is within the schema's limits.

@@ -11,7 +11,7 @@ from enum import IntEnum, IntFlag
 from typing import ClassVar, Union
 
 PROTOCOL_VERSION = 1
-SCHEMA_HASH = 0x25340B8D
+SCHEMA_HASH = 0x78809F2D
 HEADER_BYTES = 3
 CRC_BYTES = 2
 MAX_PAYLOAD = 120
@@ -151,7 +151,7 @@ class DeviceConfig:
 
     _S: ClassVar[struct.Struct] = struct.Struct("<HIIIIIHHHHiHB")
     SIZE: ClassVar[int] = 37
-    LIMITS: ClassVar[dict[str, tuple[int, int]]] = {"steps_per_mm": (1, 10000), "max_speed_um_s": (1, 100000), "accel_um_s2": (1, 2000000), "travel_um": (1000, 500000), "home_speed_um_s": (1, 100000), "max_vacuum_pa": (1000, 100000), "pressure_tolerance_pa": (10, 20000), "pressure_timeout_ms": (100, 60000), "heartbeat_timeout_ms": (0, 60000), "sample_rate_hz": (0, 1000), "load_counts_per_n": (-10000000, 10000000), "load_rated_n": (1, 10000), "hx711_rate_hz": (10, 80)}
+    LIMITS: ClassVar[dict[str, tuple[int, int]]] = {"steps_per_mm": (1, 10000), "max_speed_um_s": (1, 100000), "accel_um_s2": (1, 2000000), "travel_um": (1000, 500000), "home_speed_um_s": (1, 100000), "max_vacuum_pa": (1000, 100000), "pressure_tolerance_pa": (10, 20000), "pressure_timeout_ms": (100, 60000), "heartbeat_timeout_ms": (0, 60000), "sample_rate_hz": (0, 10000), "load_counts_per_n": (-10000000, 10000000), "load_rated_n": (1, 10000), "hx711_rate_hz": (10, 80)}
     UNITS: ClassVar[dict[str, tuple[str, float]]] = {"steps_per_mm": ("step/mm", 1), "max_speed_um_s": ("mm/s", 0.001), "accel_um_s2": ("mm/s^2", 0.001), "travel_um": ("mm", 0.001), "home_speed_um_s": ("mm/s", 0.001), "max_vacuum_pa": ("Pa", 1), "pressure_tolerance_pa": ("Pa", 1), "pressure_timeout_ms": ("s", 0.001), "heartbeat_timeout_ms": ("s", 0.001), "sample_rate_hz": ("Hz", 1), "load_counts_per_n": ("count/N", 1), "load_rated_n": ("N", 1), "hx711_rate_hz": ("Hz", 1)}
 
     def pack(self) -> bytes:
