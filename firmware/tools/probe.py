@@ -23,7 +23,7 @@ DEFAULTS = m.DeviceConfig(
     pressure_tolerance_pa=1000,
     pressure_timeout_ms=10000,
     heartbeat_timeout_ms=2000,
-    sample_rate_hz=500,
+    sample_rate_hz=520,  # the 115200-baud image's INFO maximum (core/config.h)
     load_counts_per_n=20000,
     load_rated_n=50,
     hx711_rate_hz=80,
@@ -86,7 +86,7 @@ def main() -> int:
         count += len(s.samples)
     if gaps or (samples and samples[-1].message.dropped_total):
         problems.append(f"telemetry: {gaps} gaps, {samples[-1].message.dropped_total} dropped")
-    print(f"probe: {count} samples at 500 Hz without gaps, " + ", ".join(f"{k} {v}" for k, v in figures.items()))
+    print(f"probe: {count} samples at {DEFAULTS.sample_rate_hz} Hz without gaps, " + ", ".join(f"{k} {v}" for k, v in figures.items()))
     for p in problems:
         print(f"probe: FAIL {p}", file=sys.stderr)
     return 1 if problems else 0

@@ -84,11 +84,54 @@ struct CobsCrcWriter {
     uint8_t c = code;
     uint16_t r = crc;
     const uint8_t* end = p + n;
+#if defined(__AVR__)
+    // The loop below, by hand: 28 cycles a byte against 41 for avr-gcc's (which cannot keep the
+    // output pointer in Y with post-increment). Same steps, same order: CRC from the table, then
+    // the byte copied or its run closed. make test proves it byte for byte against the C loop
+    // (tests/hil/test_frame_avr.py runs this file in simavr on the golden vectors).
+    uint8_t hi = uint8_t(r >> 8), lo = uint8_t(r), b, t;
+    __asm__ __volatile__(
+        "1: cp %A[p], %A[end]\n\t"
+        "cpc %B[p], %B[end]\n\t"
+        "breq 9f\n\t"
+        "ld %[b], X+\n\t"
+        "mov r30, %[hi]\n\t"
+        "eor r30, %[b]\n\t"
+        "ldi r31, 0\n\t"
+        "lsl r30\n\t"
+        "rol r31\n\t"
+        "subi r30, lo8(-(%[tab]))\n\t"
+        "sbci r31, hi8(-(%[tab]))\n\t"
+        "lpm %[t], Z+\n\t"
+        "lpm r31, Z\n\t"
+        "eor r31, %[lo]\n\t"
+        "mov %[hi], r31\n\t"
+        "mov %[lo], %[t]\n\t"
+        "tst %[b]\n\t"
+        "breq 2f\n\t"
+        "st Y+, %[b]\n\t"
+        "inc %[c]\n\t"
+        "cpi %[c], 0xFF\n\t"
+        "brne 1b\n\t"
+        "2: movw r30, %[ca]\n\t"
+        "st Z, %[c]\n\t"
+        "movw %[ca], r28\n\t"
+        "adiw r28, 1\n\t"
+        "ldi %[c], 1\n\t"
+        "rjmp 1b\n\t"
+        "9:\n\t"
+        : [p] "+x"(p), [op] "+y"(op), [ca] "+r"(ca), [c] "+d"(c), [hi] "+r"(hi), [lo] "+r"(lo), [b] "=&r"(b),
+          [t] "=&r"(t)
+        : [end] "r"(end), [tab] "i"(kCrcTable)
+        : "r30", "r31", "memory");
+    r = uint16_t((uint16_t(hi) << 8) | lo);
+#else
     while (p != end) {
       uint8_t b = *p++;
       r = crc_step(r, b);
       cobs_put(ca, op, c, b);
     }
+#endif
     code_at = ca;
     o = op;
     code = c;

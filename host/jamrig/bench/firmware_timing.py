@@ -2,19 +2,37 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import random
 import statistics
 from dataclasses import dataclass
 
 from jamrig.bench.figure import Figure, at_least, at_most
-from jamrig.hil.timing import BASE_CONFIG, F_CPU, PIN_PUMP, PIN_VENT, TimingRun, at_s, firmware_elf, frame, run_timing
+from jamrig.hil.timing import (
+    BASE_CONFIG,
+    F_CPU,
+    PIN_PUMP,
+    PIN_VENT,
+    TimingRun,
+    at_s,
+    device_info,
+    firmware_elf,
+    frame,
+    ring_samples,
+    run_timing,
+)
 from jamrig.protocol import messages as m
 
 STEP_VECTOR = 11  # TIMER1_COMPA
 JITTER_LIMIT = 0.02
 STEPS_PER_MM = BASE_CONFIG.steps_per_mm
-NOTE = "firmware.elf (115200 baud) in simavr at 16 MHz, one instruction per avr_run; 500 Hz telemetry streaming"
+BAUD = 115200
+
+
+def note(rate_hz: int) -> str:
+    return (f"firmware.elf ({BAUD} baud) in simavr at 16 MHz, one instruction per avr_run; {rate_hz} Hz telemetry "
+            "(the INFO maximum) streaming")
 
 
 @dataclass(frozen=True)
@@ -25,8 +43,8 @@ class Move:
     target_um: int
 
 
-def script(seed: int = 9) -> tuple[list[tuple[int, bytes]], list[Move], list[tuple[int, str]]]:
-    """SET_CONFIG (500 Hz telemetry), HOME, moves at 2.5, 5, 10, 20, 20 and 25 (clamped) kHz; from the
+def script(rate_hz: int, seed: int = 9) -> tuple[list[tuple[int, bytes]], list[Move], list[tuple[int, str]]]:
+    """SET_CONFIG (telemetry at rate_hz), HOME, moves at 2.5, 5, 10, 20, 20 and 25 (clamped) kHz; from the
     first move on, SET_VACUUM / VENT pairs at pseudo-random phases (their latencies are measured)."""
     seq = 0
 
@@ -35,7 +53,8 @@ def script(seed: int = 9) -> tuple[list[tuple[int, bytes]], list[Move], list[tup
         seq += 1
         return seq
 
-    frames: list[tuple[int, bytes]] = [(at_s(0.05), frame(m.SetConfig(config=BASE_CONFIG), nxt())),
+    config = dataclasses.replace(BASE_CONFIG, sample_rate_hz=rate_hz)
+    frames: list[tuple[int, bytes]] = [(at_s(0.05), frame(m.SetConfig(config=config), nxt())),
                                        (at_s(0.10), frame(m.Home(), nxt()))]
     moves: list[Move] = []
     t = 1.35  # homing: 2000 steps at 5 mm/s
@@ -94,8 +113,10 @@ def latencies(run: TimingRun, frames: list[tuple[int, bytes]], cmds: list[tuple[
 
 
 def figures() -> list[Figure]:
-    frames, moves, cmds = script()
-    run = run_timing(firmware_elf(115200), moves[-1].end_s + 0.1, frames)
+    elf = firmware_elf(BAUD)
+    rate = device_info(elf).max_sample_rate_hz
+    frames, moves, cmds = script(rate)
+    run = run_timing(elf, moves[-1].end_s + 0.1, frames)
     replies = [f.message for _, f in run.frames() if not isinstance(f.message, m.Samples) and f.message.KIND != "event"]
     naks = [r for r in replies if isinstance(r, m.Nak)]
     if naks:
@@ -105,15 +126,15 @@ def figures() -> list[Figure]:
                    F_CPU / 20_000,
                    note=f"TIMER1_COMPA from vector taken to reti, {len(step_isr)} interrupts, median "
                         f"{statistics.median(step_isr):g} cycles = {statistics.median(step_isr) / 16:.1f} us; "
-                        + NOTE)]
+                        + note(rate))]
     best = 0.0
     parts = []
     for mv in moves:
-        rate, jit, p99, n = step_jitter(run, mv)
-        parts.append(f"{mv.rate_hz / 1000:g} kHz asked: {rate:.0f}/s, jitter {100 * jit:.2f} % (p99 {100 * p99:.2f} %, "
-                     f"{n} periods)")
+        step_rate, jit, p99, n = step_jitter(run, mv)
+        parts.append(f"{mv.rate_hz / 1000:g} kHz asked: {step_rate:.0f}/s, jitter {100 * jit:.2f} % "
+                     f"(p99 {100 * p99:.2f} %, {n} periods)")
         if jit <= JITTER_LIMIT:
-            best = max(best, rate)
+            best = max(best, step_rate)
     figs.append(Figure("max step rate with period jitter <= 2 %", best, "steps/s", "target 20 kHz", 20_000,
                        ">= 20 kHz", met=at_least(best, 20_000),
                        note="cruise of each move, jitter = max abs(period - median) / median of STEP rising edges: "
@@ -133,13 +154,15 @@ def figures() -> list[Figure]:
     passes = [c for c in run.passes if lo <= c <= hi]
     periods = [b - a for a, b in itertools.pairwise(passes)]
     figs.append(Figure("control-loop period (median)", statistics.median(periods) / 16, "us (emulated)", "", None,
-                       note=f"main-loop passes (its wdr) while stepping, streaming 500 Hz and taking commands; "
+                       note=f"main-loop passes (its wdr) while stepping, streaming {rate} Hz and taking commands; "
                             f"{len(periods)} passes, mean {statistics.mean(periods) / 16:.0f} us"))
     worst = max(periods) / 16
-    figs.append(Figure("control-loop period (worst)", worst, "us (emulated)", "500 Hz sample period", 2000.0, "",
-                       met=at_most(worst, 2000.0),
-                       note="the longest pass-to-pass time in the same window (a pass that frames a SAMPLES batch, "
-                            "while 20 kHz steps take "
-                            "two compare interrupts each); "
-                            "must stay below the sample period for a lossless schedule"))
+    ring = ring_samples()
+    cover_us = ring * 1e6 / rate
+    figs.append(Figure("control-loop period (worst)", worst, "us (emulated)",
+                       f"the sample ring's {ring} samples at {rate} Hz", cover_us, "below",
+                       met=at_most(worst, cover_us),
+                       note="the longest pass-to-pass time in the same window (a pass that frames SAMPLES batches "
+                            "while 20 kHz steps take two compare interrupts each); samples are taken by Timer0's "
+                            "compare interrupt, so a pass may last as long as the ring holds samples"))
     return figs

@@ -1,4 +1,4 @@
-"""Live-view figure: redraw rate of the GUI while samples stream at the maximum rate (500 Hz)."""
+"""Live-view figures: redraw rate of the GUI while samples stream at the firmware's maximum rates."""
 
 from __future__ import annotations
 
@@ -9,16 +9,27 @@ import sys
 
 from jamrig.bench.figure import Figure, at_least
 
+# The INFO maxima of the 115200-baud and 1 Mbaud firmware (firmware/src/core/config.h).
+RATES_HZ = (520, 4530)
 
-def figures(seconds: float = 10.0) -> list[Figure]:
-    cmd = [sys.executable, "-m", "jamrig.gui.bench", str(seconds)]
+
+def redraw(seconds: float, rate_hz: int) -> dict:
+    cmd = [sys.executable, "-m", "jamrig.gui.bench", str(seconds), str(rate_hz)]
     if shutil.which("xvfb-run"):
         cmd = ["xvfb-run", "-a", "-s", "-screen 0 1920x1080x24", *cmd]  # a real X server, as the tests use
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=seconds + 120, check=True)
-    d = json.loads(r.stdout[r.stdout.index("{") :])
-    target = float(d["target_hz"])
-    return [Figure("live view redraw rate while streaming 500 Hz", float(d["redraw_hz"]), "Hz",
-                   f"the window's {target:g} Hz refresh timer", target, f">= {target:g} Hz (no stutter)",
-                   met=at_least(float(d["redraw_hz"]), 0.9 * target),
-                   note=f"{d['platform']}; mean redraw {d['mean_redraw_ms']} ms, worst event-loop gap "
-                        f"{d['max_event_loop_gap_ms']} ms, {d['window_s']:g} s window")]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=seconds + 180, check=True)
+    return json.loads(r.stdout[r.stdout.index("{") :])
+
+
+def figures(seconds: float = 10.0) -> list[Figure]:
+    out = []
+    for rate in RATES_HZ:
+        d = redraw(seconds, rate)
+        target = float(d["target_hz"])
+        out.append(Figure(f"live view redraw rate while streaming {rate} Hz", float(d["redraw_hz"]), "Hz",
+                          f"the window's {target:g} Hz refresh timer", target, f">= {target:g} Hz (no stutter)",
+                          met=at_least(float(d["redraw_hz"]), 0.9 * target),
+                          note=f"{d['platform']}; mean redraw {d['mean_redraw_ms']} ms, worst event-loop gap "
+                               f"{d['max_event_loop_gap_ms']} ms, {d['window_s']:g} s window of "
+                               f"{d['samples_buffered']} samples"))
+    return out

@@ -20,7 +20,6 @@ from jamrig.recording import CycleData, RecordingWriter, RunMeta
 from jamrig.recording.model import TRACE_COLUMNS
 
 MAX_BAUD = 1_000_000
-MAX_SAMPLE_RATE_HZ = 500
 
 
 def samples_stream(n_frames: int) -> bytes:
@@ -30,6 +29,11 @@ def samples_stream(n_frames: int) -> bytes:
                                  phase=6, flags=3) for k in range(6))
         frames.append(encode_frame(m.Samples(first_counter=i * 6, dropped_total=0, samples=samples), i & 0xFF))
     return b"".join(frames)
+
+
+# The most samples any build can send: a 1 Mbaud line full of 6-sample frames (123 bytes each; the
+# firmware's INFO maximum at 1 Mbaud, 4530 Hz, is 93 % of it).
+MAX_SAMPLE_RATE_HZ = round(MAX_BAUD / 10 / len(samples_stream(1)) * 6)
 
 
 def line_frame_rate(baud: int, frame_bytes: int) -> float:
@@ -122,7 +126,7 @@ def hdf5_figure() -> Figure:
         t = median_time_s(write, repeats=5)
     rate = n / t
     return Figure("samples written to HDF5 per second", rate, "sample/s",
-                  f"the maximum sample rate ({MAX_SAMPLE_RATE_HZ} Hz)", MAX_SAMPLE_RATE_HZ, ">= 100 x",
+                  f"a 1 Mbaud line full of samples ({MAX_SAMPLE_RATE_HZ} Hz)", MAX_SAMPLE_RATE_HZ, ">= 100 x",
                   met=at_least(rate, 100 * MAX_SAMPLE_RATE_HZ),
                   note="one cycle of 200k samples, atomic copy-and-replace")
 

@@ -5,8 +5,19 @@ from __future__ import annotations
 import dataclasses
 from concurrent.futures import ThreadPoolExecutor
 
-from jamrig.bench.figure import Figure, at_least
-from jamrig.hil.timing import BASE_CONFIG, F_CPU, TimingRun, at_s, build_timing, firmware_elf, frame, run_timing
+from jamrig.bench.figure import Figure, at_least, at_most
+from jamrig.hil.timing import (
+    BASE_CONFIG,
+    F_CPU,
+    TimingRun,
+    at_s,
+    build_timing,
+    device_info,
+    firmware_elf,
+    frame,
+    ring_samples,
+    run_timing,
+)
 from jamrig.protocol import messages as m
 
 BAUDS = (115200, 1_000_000)
@@ -18,8 +29,8 @@ TARGET = 0.80
 @dataclasses.dataclass(frozen=True)
 class Stream:
     baud: int
-    rate_hz: int
-    above_cap_nak: bool  # SET_CONFIG with twice the INFO maximum was refused
+    rate_hz: int  # the image's INFO max_sample_rate_hz
+    above_cap_nak: bool  # SET_CONFIG one above the INFO maximum was refused
     samples: int
     useful_bps: float
     wire_bps: float
@@ -29,6 +40,8 @@ class Stream:
     window_s: float
     byte_cycles: int
     wall_s: float
+    pass_max_us: float  # the longest control-loop pass of the run
+    passes: int
 
     @property
     def lost(self) -> int:
@@ -36,16 +49,22 @@ class Stream:
 
 
 def stream(baud: int, seconds: float | None = None) -> Stream:
-    """SET_CONFIG at twice the INFO maximum rate (expect a NAK), then at the maximum; runs `seconds` and
-    counts what the host's link layer decodes from the UART bytes between the first and last SAMPLES frame."""
+    """SET_CONFIG one above the image's INFO maximum rate (expect a NAK), then at the maximum; runs
+    `seconds` and counts what the host's link layer decodes from the UART bytes between the first and
+    last SAMPLES frame."""
     seconds = EMULATED_S if seconds is None else seconds
-    rate = BASE_CONFIG.sample_rate_hz
-    script = [(at_s(0.05), frame(m.SetConfig(config=dataclasses.replace(BASE_CONFIG, sample_rate_hz=2 * rate)), 1)),
-              (at_s(0.10), frame(m.SetConfig(config=BASE_CONFIG), 2))]
-    run: TimingRun = run_timing(firmware_elf(baud), seconds, script, quiet=True)
+    elf = firmware_elf(baud)
+    rate = device_info(elf).max_sample_rate_hz
+    at_max = dataclasses.replace(BASE_CONFIG, sample_rate_hz=rate)
+    script = [(at_s(0.05), frame(m.SetConfig(config=dataclasses.replace(at_max, sample_rate_hz=rate + 1)), 1)),
+              (at_s(0.10), frame(m.SetConfig(config=at_max), 2))]
+    run: TimingRun = run_timing(elf, seconds, script, quiet=True)
     frames = run.frames()
     replies = {f.seq: f.message for _, f in frames if not isinstance(f.message, m.Samples)}
-    samples = [(c, f.message) for c, f in frames if isinstance(f.message, m.Samples)]
+    if not isinstance(replies.get(2), m.Ack):
+        raise AssertionError(f"{baud} baud: SET_CONFIG at {rate} Hz answered {replies.get(2)}")
+    start = at_s(0.2)  # after the change to the maximum rate
+    samples = [(c, f.message) for c, f in frames if isinstance(f.message, m.Samples) and c >= start]
     if len(samples) < 2:
         raise AssertionError(f"{baud} baud: {len(samples)} SAMPLES frames")
     gaps = 0
@@ -60,8 +79,9 @@ def stream(baud: int, seconds: float | None = None) -> Stream:
     wire = sum(len(b) + 1 for b in run.tx.split(b"\x00")[:-1])  # everything sent, replies included
     return Stream(baud=baud, rate_hz=rate, above_cap_nak=isinstance(replies.get(1), m.Nak), samples=n,
                   useful_bps=n * SAMPLE_BYTES / window, wire_bps=wire / seconds, gaps=gaps,
-                  dropped=samples[-1][1].dropped_total, frame_errors=run.frame_errors(), window_s=window,
-                  byte_cycles=run.byte_cycles, wall_s=run.wall_s)
+                  dropped=samples[-1][1].dropped_total - samples[0][1].dropped_total,
+                  frame_errors=run.frame_errors(), window_s=window, byte_cycles=run.byte_cycles, wall_s=run.wall_s,
+                  pass_max_us=run.pass_max_cycles / 16, passes=run.pass_count)
 
 
 def figures() -> list[Figure]:
@@ -80,12 +100,21 @@ def figures() -> list[Figure]:
             note=f"{s.samples} samples x {SAMPLE_BYTES} B in {s.window_s:.1f} emulated s at {s.rate_hz} Hz = "
                  f"{s.useful_bps:.0f} B/s of {line:.0f}; wire {s.wire_bps:.0f} B/s, framing efficiency "
                  f"{s.useful_bps / s.wire_bps:.3f}; the UART runs at {actual:.0f} B/s (UBRR0 rounding); the rate "
-                 f"is the firmware's INFO max_sample_rate_hz at every baud rate ({2 * s.rate_hz} Hz NAKed: "
-                 f"{s.above_cap_nak})"))
+                 f"is the image's INFO max_sample_rate_hz, 93 % of the line in full frames "
+                 f"({s.rate_hz + 1} Hz NAKed: {s.above_cap_nak})"))
     for s in got:
         out.append(Figure(
             f"max sample rate with zero loss at {s.baud} baud", float(s.rate_hz if s.lost == 0 else 0), "Hz",
             "INFO max_sample_rate_hz", float(s.rate_hz), "zero loss", met=s.lost == 0,
             note=f"{s.window_s:.1f} emulated s measured ({s.wall_s:.0f} s wall); gaps {s.gaps}, "
-                 f"dropped_total {s.dropped}, frame errors {s.frame_errors}; higher rates are NAKed by SET_CONFIG"))
+                 f"dropped {s.dropped}, frame errors {s.frame_errors}; higher rates are NAKed by SET_CONFIG"))
+    ring = ring_samples()
+    for s in got:
+        cover_us = ring * 1e6 / s.rate_hz
+        out.append(Figure(
+            f"control-loop pass (worst) streaming {s.rate_hz} Hz at {s.baud} baud", s.pass_max_us, "us (emulated)",
+            f"the sample ring's {ring} samples at {s.rate_hz} Hz", cover_us, "below", met=at_most(s.pass_max_us,
+                                                                                                cover_us),
+            note=f"longest of {s.passes} passes in the same run; samples are taken by Timer0's compare interrupt, "
+                 f"so a pass may last as long as the ring holds samples without losing one"))
     return out

@@ -1,4 +1,7 @@
-"""Frame-rate figure: how often the live view redraws while samples stream in at the device maximum (500 Hz)."""
+"""Frame-rate figure: how often the live view redraws while samples stream in at a device maximum.
+
+Usage: python -m jamrig.gui.bench SECONDS [RATE_HZ]   (default 520 Hz, the 115200-baud firmware's)
+"""
 
 from __future__ import annotations
 
@@ -11,7 +14,7 @@ import time
 
 from jamrig.gui.synthetic import CALIB, synthetic_rows
 
-SAMPLE_RATE_HZ = 500
+DEFAULT_RATE_HZ = 520
 FRAME_SAMPLES = 6  # SAMPLES frames carry up to 6 samples (INFO.samples_per_frame)
 
 
@@ -23,13 +26,13 @@ def _app() -> object:
     return QtWidgets.QApplication.instance() or QtWidgets.QApplication(["jamrig-bench"])
 
 
-def measure_redraw_rate(seconds: float) -> dict:
-    """Streams device-like rows at 500 Hz into the window's live path for `seconds`; counts redraws.
+def measure_redraw_rate(seconds: float, rate_hz: int = DEFAULT_RATE_HZ) -> dict:
+    """Streams device-like rows at rate_hz into the window's live path for `seconds`; counts redraws.
 
     The rows enter where Session.on_rows delivers them (the worker's row hand-over, fed from a
     thread in SAMPLES-frame sized chunks at the wall-clock rate), so the figure covers the whole UI
     side: hand-over, unit conversion, ring buffer, phase shading, three scrolling traces over a
-    60 s window (30 000 points each), the force-lift curve and the status line.
+    60 s window (rate x 60 points each), the force-lift curve and the status line.
     """
     app = _app()
     from PySide6 import QtCore, QtGui
@@ -40,11 +43,12 @@ def measure_redraw_rate(seconds: float) -> dict:
     win.resize(1500, 950)
     win.show()
     win.calib = CALIB
+    win.set_sample_rate(rate_hz)
     cycles_needed = max(2, int((seconds + 60) // 55) + 1)
-    run = synthetic_rows((20.0, 40.0), repeats=(cycles_needed + 1) // 2, sample_rate_hz=SAMPLE_RATE_HZ, seed=1)
+    run = synthetic_rows((20.0, 40.0), repeats=(cycles_needed + 1) // 2, sample_rate_hz=rate_hz, seed=1)
     rows = [tuple(int(v) for v in r) for r in run.rows.tolist()]
     win.chart.set_setpoints([20.0, 40.0])
-    prefill = int(win.live.window_s * SAMPLE_RATE_HZ)  # a full window: every redraw draws 30 000 points a trace
+    prefill = int(win.live.window_s * rate_hz)  # a full window: every redraw draws window x rate points a trace
     win.feed_rows(rows[:prefill])
     win._frame()
     rows = rows[prefill:]
@@ -54,11 +58,11 @@ def measure_redraw_rate(seconds: float) -> dict:
     def feed() -> None:
         t0 = time.perf_counter()
         while not stop.is_set() and fed[0] < len(rows):
-            due = min(len(rows), int((time.perf_counter() - t0) * SAMPLE_RATE_HZ))
+            due = min(len(rows), int((time.perf_counter() - t0) * rate_hz))
             while fed[0] + FRAME_SAMPLES <= due:
                 win.worker._on_rows(rows[fed[0] : fed[0] + FRAME_SAMPLES])
                 fed[0] += FRAME_SAMPLES
-            time.sleep(FRAME_SAMPLES / SAMPLE_RATE_HZ / 2)
+            time.sleep(FRAME_SAMPLES / rate_hz / 2)
 
     ticks: list[float] = []
     tick_timer = QtCore.QTimer()
@@ -83,7 +87,7 @@ def measure_redraw_rate(seconds: float) -> dict:
     gaps = [b - a for a, b in itertools.pairwise(ticks)]
     result = {
         "seconds": round(elapsed, 3),
-        "sample_rate_hz": SAMPLE_RATE_HZ,
+        "sample_rate_hz": rate_hz,
         "samples_streamed": fed[0],
         "samples_buffered": len(win.buffer),
         "redraws": frames,
@@ -103,7 +107,8 @@ def measure_redraw_rate(seconds: float) -> dict:
 def main(argv: list[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else argv
     seconds = float(args[0]) if args else 5.0
-    print(json.dumps(measure_redraw_rate(seconds), indent=2))
+    rate_hz = int(args[1]) if len(args) > 1 else DEFAULT_RATE_HZ
+    print(json.dumps(measure_redraw_rate(seconds, rate_hz), indent=2))
     return 0
 
 

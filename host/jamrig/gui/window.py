@@ -30,7 +30,7 @@ from jamrig.gui.worker import (
 from jamrig.recording import read_recording
 from jamrig.recording.model import CycleData
 
-MAX_SAMPLE_RATE_HZ = 500
+DEFAULT_SAMPLE_RATE_HZ = 520  # the default (115200-baud) firmware's maximum; a faster session grows the buffer
 
 
 def list_serial_ports() -> list[tuple[str, str]]:
@@ -68,7 +68,8 @@ class MainWindow(QtWidgets.QMainWindow):
         self.seed = seed
         self.uiq = UiQueue()
         self.worker = CampaignWorker(self.uiq, self)
-        self.buffer = TraceBuffer(capacity=int(window_s * MAX_SAMPLE_RATE_HZ * 1.25))
+        self.window_s = window_s
+        self.buffer = TraceBuffer(capacity=self._capacity(DEFAULT_SAMPLE_RATE_HZ))
         self.campaign: Campaign | None = None
         self.calib = None
         self.result: RunResult | None = None
@@ -282,8 +283,17 @@ class MainWindow(QtWidgets.QMainWindow):
 
     # ------------------------------------------------------------------ RunSink (UI thread)
 
+    def _capacity(self, sample_rate_hz: float) -> int:
+        return int(self.window_s * sample_rate_hz * 1.25)
+
+    def set_sample_rate(self, sample_rate_hz: float) -> None:
+        """Grows the live buffer to hold the window at this rate (e.g. 4530 Hz from a 1 Mbaud build)."""
+        if self._capacity(sample_rate_hz) > self.buffer.capacity:
+            self.buffer = TraceBuffer(capacity=self._capacity(sample_rate_hz))
+
     def run_session(self, s: SessionInfo) -> None:
         self.calib = s.calib
+        self.set_sample_rate(s.sample_rate_hz)
         self.connection.set_info(s.info, f"{s.backend} at {s.url}, {s.sample_rate_hz} Hz")
 
     def run_progress(self, p: Progress) -> None:

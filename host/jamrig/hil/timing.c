@@ -8,10 +8,12 @@
 //   EVENTS_OUT lines  "D cycle"          last byte (0x00) of a host frame finished arriving
 //                     "S cycle"          STEP (PB1 = OC1A) rising edge
 //                     "I vec entry dur"  an interrupt: vector taken at `entry`, `dur` cycles to its reti
+//                                        (nested ones included in the outer one's `dur`)
 //                     "W cycle"          a control-loop pass (the main loop's one `wdr`)
 //                     "P pin level cyc"  pump (B2) / vent (B4, low = open) pin changes
 //                     "T cycle"          a 0x00 byte (frame end) left the UART
-// With "quiet" only the T lines are written (long telemetry runs). TX_OUT gets every UART byte.
+// With "quiet" only the T lines are written (long telemetry runs; stdout still gives the pass count
+// and the longest pass, pass_max_cycles). TX_OUT gets every UART byte.
 // The plant is the one of firmware/tools/simavr_probe.c: top switch closed at position <= 0 (the
 // carriage starts 2000 steps below), an HX711 answering 80000 counts at 80 Hz, 4600 mV (0 Pa).
 #include <stdint.h>
@@ -216,10 +218,12 @@ int main(int argc, char **argv) {
   struct timespec t0, t1;
   clock_gettime(CLOCK_MONOTONIC, &t0);
   uint64_t end = (uint64_t)(seconds * F_CPU), next_baud = 16000;
-  int in_isr = 0;
-  unsigned vec = 0;
-  uint64_t isr_entry = 0;
-  uint64_t passes = 0, isrs = 0;
+  // Interrupts in progress, innermost last (the sampling interrupt re-enables interrupts, so the
+  // step and UART interrupts may nest in it; an outer duration includes what nested in it).
+  unsigned vec[8];
+  uint64_t isr_entry[8];
+  int depth = 0;
+  uint64_t passes = 0, isrs = 0, last_pass = 0, pass_max = 0;
   while (g->cycle < end) {
     avr_flashaddr_t pc = g->pc;
     uint16_t op = opcode_at(pc);
@@ -228,18 +232,22 @@ int main(int argc, char **argv) {
       fprintf(stderr, "timing: AVR stopped (state %d) at cycle %llu\n", st, (unsigned long long)g->cycle);
       return 3;
     }
-    if (in_isr && op == OP_RETI) {  // no ISR here re-enables interrupts: no nesting
-      in_isr = 0;
+    if (depth > 0 && op == OP_RETI) {
+      --depth;
       ++isrs;
       if (!g_quiet)
-        fprintf(g_ev, "I %u %llu %llu\n", vec, (unsigned long long)isr_entry, (unsigned long long)(g->cycle - isr_entry));
+        fprintf(g_ev, "I %u %llu %llu\n", vec[depth], (unsigned long long)isr_entry[depth],
+                (unsigned long long)(g->cycle - isr_entry[depth]));
     }
-    if (!in_isr && g->pc > 0 && g->pc < N_VECTORS * 4u && (g->pc & 3u) == 0 && (pc >= N_VECTORS * 4u || op == OP_RETI)) {
+    if (g->pc > 0 && g->pc < N_VECTORS * 4u && (g->pc & 3u) == 0 && (pc >= N_VECTORS * 4u || op == OP_RETI) &&
+        depth < 8) {
       // The interrupt was taken after the instruction at pc: its return address sits on the stack.
-      in_isr = 1;
-      vec = (unsigned)(g->pc / 4u);
-      isr_entry = g->cycle;
+      vec[depth] = (unsigned)(g->pc / 4u);
+      isr_entry[depth] = g->cycle;
+      ++depth;
     } else if (op == OP_WDR) {
+      if (passes > 0 && g->cycle - last_pass > pass_max) pass_max = g->cycle - last_pass;
+      last_pass = g->cycle;
       ++passes;
       if (!g_quiet) fprintf(g_ev, "W %llu\n", (unsigned long long)g->cycle);
     }
@@ -252,9 +260,10 @@ int main(int argc, char **argv) {
   double wall = (double)(t1.tv_sec - t0.tv_sec) + (double)(t1.tv_nsec - t0.tv_nsec) * 1e-9;
   fclose(g_tx);
   fclose(g_ev);
-  printf("cycles %llu\nwall_s %.3f\nspeed %.3f\npasses %llu\ninterrupts %llu\ntx_bytes %llu\n"
-         "byte_cycles %llu\nposition %ld\n",
-         (unsigned long long)g->cycle, wall, seconds / wall, (unsigned long long)passes, (unsigned long long)isrs,
-         (unsigned long long)g_tx_bytes, (unsigned long long)g_byte_cycles, g_pos);
+  printf("cycles %llu\nwall_s %.3f\nspeed %.3f\npasses %llu\npass_max_cycles %llu\ninterrupts %llu\n"
+         "tx_bytes %llu\nbyte_cycles %llu\nposition %ld\n",
+         (unsigned long long)g->cycle, wall, seconds / wall, (unsigned long long)passes,
+         (unsigned long long)pass_max, (unsigned long long)isrs, (unsigned long long)g_tx_bytes,
+         (unsigned long long)g_byte_cycles, g_pos);
   return 0;
 }

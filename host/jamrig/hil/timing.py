@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import tempfile
 from collections.abc import Sequence
@@ -18,7 +19,8 @@ TIMING_BIN = BUILD_DIR / "timing"
 F_CPU = 16_000_000
 PIN_PUMP, PIN_VENT = 2, 4  # PORTB bits (vent: low = open)
 
-# The defaults of DEVICE.md with a faster motion limit (20 kHz at 400 steps/mm is 50 mm/s).
+# The defaults of DEVICE.md with a faster motion limit (20 kHz at 400 steps/mm is 50 mm/s); the
+# benchmarks replace sample_rate_hz with the image's INFO maximum (device_info).
 BASE_CONFIG = m.DeviceConfig(steps_per_mm=400, max_speed_um_s=100_000, accel_um_s2=1_000_000, travel_um=100_000,
                              home_speed_um_s=5000, max_vacuum_pa=90000, pressure_tolerance_pa=1000,
                              pressure_timeout_ms=10000, heartbeat_timeout_ms=2000, sample_rate_hz=500,
@@ -56,6 +58,8 @@ class TimingRun:
     wall_s: float
     byte_cycles: int
     tx: bytes
+    pass_count: int = 0  # control-loop passes in the whole run (also in quiet runs)
+    pass_max_cycles: int = 0  # the longest of them
     delims: list[int] = field(default_factory=list)  # host frame ends (last byte arrived)
     steps: list[int] = field(default_factory=list)  # STEP rising edges
     isrs: list[tuple[int, int, int]] = field(default_factory=list)  # (vector, entry cycle, cycles)
@@ -90,7 +94,8 @@ def run_timing(elf: Path, seconds: float, script: Sequence[tuple[int, bytes]], q
         if r.returncode != 0:
             raise BuildError(f"timing run failed (rc {r.returncode}): {r.stderr[-2000:]}{r.stdout[-2000:]}")
         stats = dict(line.split() for line in r.stdout.splitlines() if len(line.split()) == 2)
-        run = TimingRun(seconds, float(stats["wall_s"]), int(stats["byte_cycles"]), txp.read_bytes())
+        run = TimingRun(seconds, float(stats["wall_s"]), int(stats["byte_cycles"]), txp.read_bytes(),
+                        pass_count=int(stats["passes"]), pass_max_cycles=int(stats["pass_max_cycles"]))
         with evp.open() as fh:
             for line in fh:
                 p = line.split()
@@ -108,6 +113,25 @@ def run_timing(elf: Path, seconds: float, script: Sequence[tuple[int, bytes]], q
                 elif k == "P":
                     run.pins.append((int(p[1]), int(p[2]), int(p[3])))
     return run
+
+
+def device_info(elf: Path) -> m.Info:
+    """The image's INFO (HELLO 20 ms after reset, 50 ms emulated): what it advertises, e.g. the
+    maximum sample rate its baud rate allows."""
+    run = run_timing(elf, 0.05, [(at_s(0.02), frame(m.Hello(), 1))], quiet=True)
+    infos = [f.message for _, f in run.frames() if isinstance(f.message, m.Info)]
+    if not infos:
+        raise BuildError(f"{elf}: no INFO in reply to HELLO")
+    return infos[0]
+
+
+def ring_samples() -> int:
+    """The firmware's sample ring depth (JAMRIG_SAMPLE_RING in firmware/src/core/telemetry.h)."""
+    text = (REPO / "firmware" / "src" / "core" / "telemetry.h").read_text()
+    found = re.search(r"#define JAMRIG_SAMPLE_RING (\d+)", text)
+    if found is None:
+        raise BuildError("telemetry.h: no JAMRIG_SAMPLE_RING")
+    return int(found.group(1))
 
 
 def at_s(seconds: float) -> int:
