@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from concurrent.futures import ThreadPoolExecutor
 
 from jamrig.bench.figure import Figure, at_least, at_most
@@ -84,6 +85,37 @@ def stream(baud: int, seconds: float | None = None) -> Stream:
                   pass_max_us=run.pass_max_cycles / 16, passes=run.pass_count)
 
 
+CYCLE_S = 9.5  # emulated seconds of the cycle-like script
+
+
+def cycle_script(rate_hz: int) -> list[tuple[int, bytes]]:
+    """What a cycle asks of the firmware besides telemetry: HOME (5 mm/s, 2 kHz steps), a 20 mm move
+    at 10 mm/s (4 kHz), a slow lift at 1 mm/s (400 Hz), and the host's HEARTBEAT / GET_STATUS ten
+    times a second throughout."""
+    config = dataclasses.replace(BASE_CONFIG, sample_rate_hz=rate_hz, home_speed_um_s=5000)
+    seq = 0
+
+    def nxt() -> int:
+        nonlocal seq
+        seq += 1
+        return seq
+
+    out = [(at_s(0.05), frame(m.SetConfig(config=config), nxt())), (at_s(0.10), frame(m.Home(), nxt())),
+           (at_s(1.0), frame(m.Move(target_um=20000, speed_um_s=10000), nxt())),
+           (at_s(3.5), frame(m.Move(target_um=15000, speed_um_s=1000), nxt()))]
+    for k in range(3, 90):
+        out.append((at_s(k / 10), frame(m.GetStatus() if k % 5 == 0 else m.Heartbeat(), nxt())))
+    return out
+
+
+def cycle_losses(baud: int, rate_hz: int) -> tuple[int, int]:
+    """(samples received, samples lost) over the cycle-like script at rate_hz."""
+    run = run_timing(firmware_elf(baud), CYCLE_S, cycle_script(rate_hz), quiet=True)
+    frames = [f.message for c, f in run.frames() if isinstance(f.message, m.Samples) and c >= at_s(0.2)]
+    lost = sum((b.first_counter - (a.first_counter + len(a.samples))) % 2**32 for a, b in itertools.pairwise(frames))
+    return sum(len(f.samples) for f in frames[1:]), lost
+
+
 def figures() -> list[Figure]:
     build_timing()  # once, before the runs go in parallel
     for baud in BAUDS:
@@ -108,6 +140,21 @@ def figures() -> list[Figure]:
             "INFO max_sample_rate_hz", float(s.rate_hz), "zero loss", met=s.lost == 0,
             note=f"{s.window_s:.1f} emulated s measured ({s.wall_s:.0f} s wall); gaps {s.gaps}, "
                  f"dropped {s.dropped}, frame errors {s.frame_errors}; higher rates are NAKed by SET_CONFIG"))
+    for s in got:
+        rates = [s.rate_hz] + [r for r in (4000, 3600, 3000) if r < s.rate_hz]
+        parts, lossless = [], 0
+        for rate in rates:
+            received, lost = cycle_losses(s.baud, rate)
+            parts.append(f"{rate} Hz: {lost} of {received + lost} lost")
+            if lost == 0:
+                lossless = rate
+                break
+        out.append(Figure(
+            f"max sample rate with zero loss during a cycle-like script at {s.baud} baud", float(lossless), "Hz",
+            "INFO max_sample_rate_hz", float(s.rate_hz), "",
+            note=f"{CYCLE_S:g} emulated s: HOME at 2 kHz steps, a move at 4 kHz, a lift at 400 Hz, HEARTBEAT / "
+                 f"GET_STATUS 10 times a second; {'; '.join(parts)} (losses are counted by the firmware and "
+                 "the host, never silent)"))
     ring = ring_samples()
     for s in got:
         cover_us = ring * 1e6 / s.rate_hz
