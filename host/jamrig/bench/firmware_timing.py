@@ -144,12 +144,11 @@ def figures() -> list[Figure]:
     lat = latencies(run, frames, cmds)
     allv = lat["set_vacuum"] + lat["vent"]
     worst_us = max(allv) / 16
-    figs.append(Figure("command latency, last byte in to action (worst)", worst_us, "us (emulated)",
-                       "abort to vent target 1 ms", 1000.0, "",
+    figs.append(Figure("command latency, last byte in to action (worst)", worst_us, "us (emulated)", "", None,
                        note=f"{len(allv)} SET_VACUUM (pump on) / VENT (vent opens) frames at random phases during "
                             f"2.5-25 kHz moves; median {statistics.median(allv) / 16:.0f} us, SET_VACUUM worst "
                             f"{max(lat['set_vacuum']) / 16:.0f} us, VENT worst {max(lat['vent']) / 16:.0f} us; "
-                            "ABORT to vent: see the HIL group"))
+                            "ABORT to vent (target 1 ms): see the HIL group"))
     lo, hi = at_s(moves[0].start_s), at_s(moves[-1].end_s)
     passes = [c for c in run.passes if lo <= c <= hi]
     periods = [b - a for a, b in itertools.pairwise(passes)]
