@@ -53,7 +53,7 @@ def test_defaults_follow_the_paper() -> None:
         ("vacuum", "conditioning_kpa", "100", "vacuum.conditioning_kpa = 100: out of range, allowed 0 to 85 kPa"),
         ("vacuum", "settle_s", "nan", "vacuum.settle_s = nan: must be finite"),
         ("acquisition", "hx711_rate_hz", "20", "acquisition.hx711_rate_hz = 20: must be one of 10, 80"),
-        ("acquisition", "sample_rate_hz", "5000", "acquisition.sample_rate_hz = 5000: out of range"),
+        ("acquisition", "sample_rate_hz", "20000", "acquisition.sample_rate_hz = 20000: out of range"),
         ("rig", "grain_diameter_mm", "0", "rig.grain_diameter_mm = 0: out of range, allowed 0.1 to 20 mm"),
         ("rig", "colour", '"red"', "rig.colour: unknown key"),
     ],

@@ -140,7 +140,7 @@ _SPEC: dict[str, list[tuple[str, str, float | None, float | None, str]]] = {
         ("trip_kpa", "float", 1.0, 100.0, "kPa"),
     ],
     "acquisition": [
-        ("sample_rate_hz", "int", 1, 1000, "Hz"),
+        ("sample_rate_hz", "int", 1, 10000, "Hz"),  # the wire limit; the device's INFO maximum is checked at connect
         ("hx711_rate_hz", "choice:10|80", None, None, "Hz"),
         ("heartbeat_timeout_s", "float", 0.0, 60.0, "s"),
     ],
