@@ -167,7 +167,7 @@ class Rig {
       uint32_t at = dev.next_sample_us();
       if (int32_t(uint32_t(until_us) - at) <= 0) return;
       if (at > hal.now_ns / 1000) hal.advance(at);
-      dev.sample_tick(at);
+      dev.sample_tick(at, hal.position, hal.busy);
       if (dev.next_sample_us() == at) return;  // sampling is off
     }
   }

@@ -6,6 +6,7 @@
 #include "adc.h"
 #include "board.h"
 #include "clock.h"
+#include "stepper.h"
 
 namespace {
 jamrig::avr::UnoHal g_hal;
@@ -23,7 +24,7 @@ extern "C" void __cxa_pure_virtual() {
 // The sampling interrupt: a sample when one is due, then the alarm for the next. Interrupts are
 // enabled inside it (ISR_NOBLOCK) so the step compare and the UART are not held up by a sample.
 ISR(TIMER0_COMPA_vect, ISR_NOBLOCK) {
-  g_device.sample_tick(jamrig::avr::micros());
+  g_device.sample_tick(jamrig::avr::micros(), jamrig::avr::stepper_position(), jamrig::avr::stepper_busy());
   jamrig::avr::clock_alarm_at(g_device.next_sample_us());
 }
 

@@ -373,17 +373,17 @@ void Device::handle(const proto::ClearFault&) {
 // ---------------------------------------------------------------------------------------------
 // The control pass
 
-void Device::sample_tick(uint32_t now_us) {
+void Device::sample_tick(uint32_t now_us, int32_t position_steps, bool moving) {
   if (!telemetry_.due(now_us)) return;
   proto::Sample* s = telemetry_.slot();  // written in place: no copy in the interrupt
   if (s == nullptr) return;
-  const SampleInputs& in = inputs_[inputs_at_];
+  SampleInputs in = inputs_[inputs_at_];  // read once, before the stores (which may alias it)
   s->t_us = now_us;
-  s->position_steps = hal_->step_position();
+  s->position_steps = position_steps;
   s->vacuum_pa = in.vacuum_pa;
   s->load_counts = in.load_counts;
   s->phase = in.phase;
-  s->flags = uint8_t(in.flags | (hal_->step_busy() ? proto::flag::moving : 0));
+  s->flags = uint8_t(in.flags | (moving ? proto::flag::moving : 0));
   telemetry_.commit();
 }
 
@@ -458,6 +458,10 @@ void Device::poll(uint32_t now_us) {
     in.us_since_conversion = load_.us_since_conversion(now_us);
     if (check_faults(in, cfg_, f)) raise_fault(f);
   }
+
+  // A ready SAMPLES batch goes out before the commands too: a command that plans a move takes
+  // some 10,000 cycles, and the sample ring should be as empty as it can be when it starts.
+  send_samples();
 
   // Commands (a bounded number of frames per pass).
   for (uint8_t i = 0; i < 4; ++i) {

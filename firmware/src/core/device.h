@@ -26,9 +26,10 @@ class Device {
   void begin(Hal& hal, uint32_t now_us, uint8_t reset_flags);
   // One control pass: inputs, commands, operations, faults, outputs, telemetry, transmit.
   void poll(uint32_t now_us);
-  // Sampling, called by the sampling interrupt (on the Uno, Timer0's compare match): takes a sample
-  // when one is due, from the inputs the last control pass published and the step position now.
-  JAMRIG_NOINLINE void sample_tick(uint32_t now_us);
+  // Sampling, called by the sampling interrupt (on the Uno, Timer0's compare match) with the step
+  // generator's position and state at that instant: takes a sample when one is due, with the
+  // inputs the last control pass published.
+  JAMRIG_NOINLINE void sample_tick(uint32_t now_us, int32_t position_steps, bool moving);
   // When sample_tick() should run next.
   uint32_t next_sample_us() const { return telemetry_.next_us(); }
 

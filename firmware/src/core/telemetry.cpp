@@ -17,27 +17,36 @@ void Telemetry::configure(uint16_t rate_hz, uint32_t now_us) {
 }
 
 bool Telemetry::due(uint32_t now_us) {
-  if (rate_ == 0) return false;
-  if (int32_t(now_us - next_us_) < 0) return false;
-  next_us_ += period_us_;
-  frac_ = uint16_t(frac_ + period_rem_);
-  if (frac_ >= rate_) {
-    frac_ = uint16_t(frac_ - rate_);
-    ++next_us_;
+  // Locals, stored once: this runs in the sampling interrupt, and every member store through
+  // `this` would make the compiler reload the others.
+  uint16_t rate = rate_;
+  if (rate == 0) return false;
+  uint32_t next = next_us_;
+  if (int32_t(now_us - next) < 0) return false;
+  uint32_t period = period_us_;
+  next += period;
+  uint16_t frac = uint16_t(frac_ + period_rem_);
+  if (frac >= rate) {
+    frac = uint16_t(frac - rate);
+    ++next;
   }
   // More than a period behind (a stalled pass): resynchronise instead of bursting.
-  if (int32_t(now_us - next_us_) >= int32_t(period_us_)) next_us_ = now_us + period_us_;
+  if (int32_t(now_us - next) >= int32_t(period)) next = now_us + period;
+  next_us_ = next;
+  frac_ = frac;
   return true;
 }
 
 proto::Sample* Telemetry::slot() {
-  uint32_t number = counter_++;
+  uint32_t number = counter_;
+  counter_ = number + 1;
   if (uint8_t(pushed_ - popped_) >= kRing) {
     ++dropped_;
     return nullptr;
   }
-  numbers_[tail_] = number;
-  return &ring_[tail_];
+  uint8_t at = tail_;
+  numbers_[at] = number;
+  return &ring_[at];
 }
 
 void Telemetry::commit() {
@@ -57,23 +66,26 @@ uint8_t Telemetry::batch(uint32_t now_us) const {
   uint8_t count = uint8_t(pushed_ - popped_);
   if (count == 0) return 0;
   JAMRIG_BARRIER();  // the slots are read after the count that published them
-  // Decided on the counters alone (cheap, every pass); fill() copies the samples.
+  // Decided on the counters alone (cheap, every pass); the frame is built from the slots.
   uint32_t first = numbers_[head_];
-  uint8_t n = 1;
-  uint8_t at = head_;
-  bool gap = false;
-  while (n < count && n < kSamplesPerFrame) {
-    at = uint8_t(at + 1 == kRing ? 0 : at + 1);
-    if (numbers_[at] != first + n) {
-      gap = true;
-      break;
+  uint8_t n = count < kSamplesPerFrame ? count : kSamplesPerFrame;
+  uint8_t last = uint8_t(head_ + n - 1);
+  if (last >= kRing) last = uint8_t(last - kRing);
+  bool gap = numbers_[last] - first != uint32_t(n - 1);  // numbers only grow: equal span, no gap
+  if (gap) {  // rare (after drops): the batch ends before the first gap
+    uint8_t at = head_;
+    n = 1;
+    for (;;) {
+      at = uint8_t(at + 1 == kRing ? 0 : at + 1);
+      if (numbers_[at] != first + n) break;
+      ++n;
     }
-    ++n;
+    return n;
   }
+  if (n == kSamplesPerFrame) return n;
   // Signed: a sample the interrupt took after this pass read the clock is newer than now_us.
   bool old = int32_t(now_us - ring_[head_].t_us) >= int32_t(kSampleFlushUs);
-  if (n < kSamplesPerFrame && !gap && !old) return 0;
-  return n;
+  return old ? n : 0;
 }
 
 const proto::Sample& Telemetry::sample(uint8_t i) const {
