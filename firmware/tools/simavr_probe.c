@@ -13,6 +13,7 @@
 #include <simavr/avr_uart.h>
 #include <simavr/sim_avr.h>
 #include <simavr/sim_elf.h>
+#include "simavr_input.h"
 
 static avr_t* g;
 static FILE* g_out;
@@ -22,15 +23,7 @@ static int g_hx_bit = 0;
 static const uint32_t kHxValue = 80000;
 static uint64_t g_passes = 0, g_last_pass = 0, g_worst_pass = 0;
 
-static void set_input(char port, int bit, int level) {
-  avr_ioport_external_t e;
-  memset(&e, 0, sizeof e);
-  e.name = port;
-  e.mask = 1u << bit;
-  e.value = level ? (1u << bit) : 0;
-  avr_ioctl(g, AVR_IOCTL_IOPORT_SET_EXTERNAL(port), &e);
-  avr_raise_irq(avr_io_getirq(g, AVR_IOCTL_IOPORT_GETIRQ(port), bit), level);
-}
+static void set_input(char port, int bit, int level) { simavr_set_input(g, port, bit, level); }
 
 static void on_tx(struct avr_irq_t* irq, uint32_t v, void* p) { fputc((int)v, g_out); }
 static void on_dir(struct avr_irq_t* irq, uint32_t v, void* p) { g_down = v ? 1 : 0; }

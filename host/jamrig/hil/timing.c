@@ -27,6 +27,7 @@
 #include "avr_uart.h"
 #include "sim_avr.h"
 #include "sim_elf.h"
+#include "../../../firmware/tools/simavr_input.h"
 
 DEFINE_FIFO(uint16_t, uart_fifo);
 
@@ -59,15 +60,7 @@ static frame_t g_frames[MAX_FRAMES];
 static size_t g_n_frames, g_next_frame;
 static uint64_t g_tx_bytes;
 
-static void set_input(char port, int bit, int level) {
-  avr_ioport_external_t e;
-  memset(&e, 0, sizeof e);
-  e.name = port;
-  e.mask = 1u << bit;
-  e.value = level ? (1u << bit) : 0;
-  avr_ioctl(g, AVR_IOCTL_IOPORT_SET_EXTERNAL(port), &e);
-  avr_raise_irq(avr_io_getirq(g, AVR_IOCTL_IOPORT_GETIRQ(port), bit), level);
-}
+static void set_input(char port, int bit, int level) { simavr_set_input(g, port, bit, level); }
 
 static void on_tx(struct avr_irq_t *irq, uint32_t v, void *p) {
   (void)irq;

@@ -15,6 +15,7 @@ from jamrig.protocol import messages as m
 from jamrig.protocol.frame import Frame, FrameError, FrameReassembler, encode_frame
 
 TIMING_SRC = Path(__file__).resolve().parent / "timing.c"
+TIMING_DEPS = (TIMING_SRC, REPO / "firmware" / "tools" / "simavr_input.h")
 TIMING_BIN = BUILD_DIR / "timing"
 F_CPU = 16_000_000
 PIN_PUMP, PIN_VENT = 2, 4  # PORTB bits (vent: low = open)
@@ -41,7 +42,7 @@ def firmware_elf(baud: int) -> Path:
 
 
 def build_timing() -> Path:
-    if TIMING_BIN.exists() and TIMING_BIN.stat().st_mtime >= TIMING_SRC.stat().st_mtime:
+    if TIMING_BIN.exists() and all(TIMING_BIN.stat().st_mtime >= d.stat().st_mtime for d in TIMING_DEPS):
         return TIMING_BIN
     BUILD_DIR.mkdir(parents=True, exist_ok=True)
     tmp = TIMING_BIN.with_name(f".timing.{os.getpid()}")
