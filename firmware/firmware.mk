@@ -15,7 +15,7 @@ FW_LDFLAGS := -mmcu=atmega328p -Os -flto -mcall-prologues -finline-limit=3 -mrel
 FW_OBJS := $(patsubst %.cpp,$(FW_BUILD)/obj/%.o,$(FW_SOURCES))
 FW_STAMP := $(FW_BUILD)/flags.stamp
 
-.PHONY: firmware firmware-test fw-flags-check
+.PHONY: firmware firmware-test fw-flags-check fw-cxxflags
 TEST_TARGETS += firmware-test firmware
 
 # Rebuilds every object when the flags change (e.g. make firmware FW_BAUD=1000000).
@@ -24,6 +24,10 @@ fw-flags-check:
 	@echo '$(FW_CXXFLAGS)' | cmp -s - $(FW_STAMP) || echo '$(FW_CXXFLAGS)' > $(FW_STAMP)
 
 $(FW_STAMP): fw-flags-check
+
+# The compile flags, for tools that build firmware sources themselves (tests/hil/test_frame_avr.py).
+fw-cxxflags:
+	@echo '$(FW_CXXFLAGS)'
 
 $(FW_BUILD)/obj/%.o: $(FW_DIR)/%.cpp $(FW_STAMP)
 	@mkdir -p $(@D)

@@ -21,10 +21,13 @@ from jamrig.hil.timing import run_timing
 
 FW_SRC = REPO / "firmware" / "src"
 VECTORS = REPO / "protocol" / "vectors" / "valid.json"
-# As firmware/firmware.mk builds the image (the asm path is the same at any inlining level).
-AVR_FLAGS = ["-mmcu=atmega328p", "-DF_CPU=16000000L", "-Os", "-flto", "-std=gnu++11", "-fno-exceptions",
-             "-fno-rtti", "-fno-threadsafe-statics", "-mcall-prologues", "-finline-limit=3", "-mrelax",
-             "-Wall", "-Wextra", "-Werror"]
+
+
+def avr_flags() -> list[str]:
+    """The image's compile flags, as firmware/firmware.mk has them."""
+    r = subprocess.run(["make", "--no-print-directory", "-s", "fw-cxxflags"], cwd=REPO, check=True,
+                       capture_output=True, text=True)
+    return [*r.stdout.split(), "-Werror"]
 
 
 def vector_frames() -> list[tuple[int, int, bytes, bytes]]:
@@ -84,7 +87,7 @@ def avr_output(tmp_path_factory: pytest.TempPathFactory) -> tuple[bytes, bytes]:
     src = tmp / "frames.cpp"
     src.write_text(program(frames))
     elf = tmp / "frames.elf"
-    subprocess.run(["avr-g++", *AVR_FLAGS, f"-I{FW_SRC}", str(src), str(FW_SRC / "protocol" / "frame.cpp"),
+    subprocess.run(["avr-g++", *avr_flags(), f"-I{FW_SRC}", str(src), str(FW_SRC / "protocol" / "frame.cpp"),
                     "-o", str(elf)], check=True, capture_output=True, text=True)
     expected = b"".join(w for *_, w in frames) + expected_wire(0x90, 77, LONG)
     seconds = len(expected) * 10 / 1e6 + 0.05  # 1 Mbaud, plus the encoding time
