@@ -8,9 +8,8 @@ import subprocess
 import sys
 
 from jamrig.bench.figure import Figure, at_least
-
-# The INFO maxima of the 115200-baud and 1 Mbaud firmware (firmware/src/core/config.h).
-RATES_HZ = (520, 4530)
+from jamrig.bench.link_efficiency import BAUDS
+from jamrig.hil.timing import device_info, firmware_elf
 
 
 def redraw(seconds: float, rate_hz: int) -> dict:
@@ -23,7 +22,7 @@ def redraw(seconds: float, rate_hz: int) -> dict:
 
 def figures(seconds: float = 10.0) -> list[Figure]:
     out = []
-    for rate in RATES_HZ:
+    for rate in (device_info(firmware_elf(baud)).max_sample_rate_hz for baud in BAUDS):  # the images' INFO maxima
         d = redraw(seconds, rate)
         target = float(d["target_hz"])
         out.append(Figure(f"live view redraw rate while streaming {rate} Hz", float(d["redraw_hz"]), "Hz",
