@@ -399,8 +399,9 @@ void Device::publish_inputs() {
 }
 
 void Device::send_samples() {
-  // The ready batches the transmit queue has room for, at most two a pass (a slow pass leaves
-  // more than one; without a bound a line kept full would hold the pass here for good).
+  // The ready batches the transmit queue has room for, at most two a call (a slow pass leaves
+  // more than one; without a bound a line kept full would hold the pass here for good). A pass
+  // calls it twice: before its commands and after its outputs.
   for (uint8_t k = 0; k < 2; ++k) {
     uint8_t n = telemetry_.batch(now_us_);
     if (n == 0) return;
