@@ -151,16 +151,28 @@ def _cmd_reconcile(a: argparse.Namespace) -> int:
 
 
 def _cmd_reconcile_bench(a: argparse.Namespace) -> int:
-    from jamrig_analysis.reconcile.bench import reconcile_bench
+    from jamrig.bench.reconcile_accuracy import reconcile_bench
 
-    doc = reconcile_bench(a.trials, a.seed, Path(a.out))
+    doc = reconcile_bench(a.trials, a.seed, Path(a.out), workers=a.workers, generator=a.generator)
     s = doc["summary"]
-    print(f"reconcile-bench: {s['trials']} blind trials in {s['wall_s']:.0f} s: accuracy {s['accuracy']:.1%}, "
-          f"false positives {s['false_positive_rate'] or 0:.1%}, out-of-list -> unexplained "
-          f"{s['out_of_list_unexplained_rate'] or 0:.1%}")
+
+    def pct(v: float | None) -> str:
+        return "-" if v is None else f"{v:.1%}"
+
+    print(f"reconcile-bench ({a.generator}): {s['trials']} blind trials in {s['wall_s']:.0f} s: "
+          f"accuracy {pct(s['accuracy'])}, single effects at delta chi2 >= 100 {pct(s['single_clear_accuracy'])}, "
+          f"both of two named {pct(s['pair_both_named_rate'])}, false positives {pct(s['false_positive_rate'])}, "
+          f"wrong names on out-of-vocabulary {pct(s['oov_wrong_name_rate'])}")
+    for key, label in (("loso_vs_gp", "leave-one-setpoint-out"), ("extrapolation_vs_gp", "extrapolation > 50 kPa")):
+        g = s[key]
+        if g.get("trials"):
+            print(f"  vs GP discrepancy, {label}: at most the GP's error in {pct(g['share_at_most_gp'])} of "
+                  f"{g['trials']} trials, median ratio {g['median_ratio']:.3g}, max {g['max_ratio']:.3g}")
     for name, d in s["per_effect"].items():
-        print(f"  {name:18s} {d['correct']:3d} / {d['trials']:3d}")
-    print(f"wrote {Path(a.out) / 'bench.json'} and the confusion matrix figure")
+        print(f"  {name:22s} {d['correct']:3d} / {d['trials']:3d}")
+    for err in s["errors"]:
+        print(f"  error: {err}")
+    print(f"wrote {Path(a.out) / 'bench.json'} and {Path(a.out) / 'confusion.png'}")
     return 0
 
 
@@ -255,10 +267,14 @@ def build_parser() -> argparse.ArgumentParser:
     rc.add_argument("--out", required=True, help="output folder for report.json, report.md and figures")
     rc.set_defaults(func=_cmd_reconcile)
 
-    rb = sub.add_parser("reconcile-bench", help="score reconcile on blind cases made with the simulated rig")
-    rb.add_argument("--trials", type=int, default=200)
-    rb.add_argument("--seed", type=int, default=1)
-    rb.add_argument("--out", required=True)
+    rb = sub.add_parser("reconcile-bench", help="score reconcile on blind cases with hidden effects")
+    rb.add_argument("--trials", type=int, default=200, help="number of blind cases")
+    rb.add_argument("--seed", type=int, default=1, help="seed of the case generator")
+    rb.add_argument("--generator", choices=("independent", "sim"), default="independent",
+                    help="independent: written from the physical descriptions (several forms per effect, two "
+                    "effects, out-of-vocabulary); sim: the simulated rig's own formulas")
+    rb.add_argument("--workers", type=int, default=2, help="worker processes")
+    rb.add_argument("--out", required=True, help="output folder for bench.json and confusion.png")
     rb.set_defaults(func=_cmd_reconcile_bench)
 
     d = sub.add_parser("demo", help="smoke campaign on the simulated rig, analysed, with its report")

@@ -1,4 +1,4 @@
-"""reconcile on jamrig.sim campaigns: each candidate named, none, out-of-list -> unexplained, report keys."""
+"""reconcile on jamrig.sim campaigns (the classic laws): each candidate named, none, report keys."""
 
 import json
 
@@ -26,7 +26,7 @@ CASES = {
     "load_cell_drift": Effects(load_cell_drift=E.LoadCellDrift(drift_n_per_s=0.008)),
     "rate_dependence": Effects(rate_dependence=E.RateDependence(reference_speed_mm_s=2.0, exponent=0.5)),
     "none": Effects(),
-    "unexplained": Effects(membrane_fatigue=E.MembraneFatigue(decay_cycles=40.0)),
+    "wear": Effects(membrane_fatigue=E.MembraneFatigue(decay_cycles=40.0)),
 }
 
 
@@ -46,7 +46,7 @@ def test_identifies_hidden_effect(sim, tmp_path, expected):
     _, real = _real(CASES[expected])
     rep = reconcile_data(sim, real, tmp_path)
     assert rep.effect_name == expected, rep.doc["effect"]["reasons"]
-    if expected not in ("none", "unexplained"):
+    if expected != "none":
         assert rep.doc["mismatch"]["detected"]
         if rep.doc["candidates"][expected]["observable"] == "peak_force_n":
             # the fit weights each cycle by its setpoint's scatter: it must improve the BIC, and leave an
@@ -76,7 +76,7 @@ def test_report_files_keys_and_verdict(sim, tmp_path):
     doc = json.loads((tmp_path / "out" / "report.json").read_text())
     assert set(doc["mismatch"]) >= {"detected", "signal", "pressure_kpa", "phase", "repeats", "significance"}
     assert set(doc["effect"]) >= {"name", "explanation", "parameters", "alternatives"}
-    assert set(doc["fit"]["before"]) == {"rmse_n", "bic"} and set(doc["fit"]["after"]) == {"rmse_n", "bic"}
+    assert set(doc["fit"]["before"]) >= {"rmse_n", "bic"} and set(doc["fit"]["after"]) >= {"rmse_n", "bic"}
     assert doc["effect"]["name"] == "pressure_leak"
     assert doc["mismatch"]["signal"] == "pressure_kpa" and doc["mismatch"]["phase"] == 6
     for name in ("report.md", "comparison.png", "residuals.png", "traces.png"):

@@ -9,10 +9,8 @@ from jamrig.sim.synth import synthesize_campaign
 from jamrig_analysis.io import from_frames
 from jamrig_analysis.reconcile import reconcile_data
 from jamrig_analysis.reconcile.align import align
-from jamrig_analysis.reconcile.candidates import candidate
 from jamrig_analysis.reconcile.diagnose import (
     SIM_SHIFT_BOUND,
-    _apparent_leak_rate,
     diagnose,
     joint_fit,
     shifted_curve,
@@ -20,6 +18,7 @@ from jamrig_analysis.reconcile.diagnose import (
 )
 from jamrig_analysis.reconcile.leak import leak_rate_from_sums
 from jamrig_analysis.reconcile.locate import locate
+from jamrig_analysis.reconcile.measure import apparent_leak_rate
 
 SPS = [0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0]
 RIG = RigParams(scatter_rel=0.2)
@@ -37,7 +36,7 @@ def test_leak_rate_is_the_lift_decay_rate_minus_the_pump_down_rate(leak):
     value, se = leak_rate_from_sums(al.cycles)
     assert abs(value - leak) < 0.03 * leak and 0 < se < 0.05
     # the apparent loss rate ln(p_start/p_peak)/t is a lower bound: the pump makes part of the leak up
-    apparent, _ = _apparent_leak_rate(al)
+    apparent, _ = apparent_leak_rate(al)
     assert apparent < 0.5 * leak
 
 
@@ -73,17 +72,17 @@ def test_sim_error_directions_reproduce_the_curve_covariance():
 def test_joint_fit_absorbs_the_sim_curve_error_within_its_bound():
     _, al = _aligned(Effects(pressure_offset=E.PressureOffset(offset_kpa=4.0)), seed=41)
     dg = diagnose(al, locate(al))
-    assert dg.name == "pressure_offset" and dg.after is not None and dg.chosen is not None
+    assert dg.name == "pressure_offset" and dg.after is not None and dg.model is not None
     a = dg.after
     assert np.all(np.abs(a.sim_shift_z) <= SIM_SHIFT_BOUND + 1e-9)
     assert np.isclose(a.penalty, float(a.sim_shift_z @ a.sim_shift_z))
-    assert a.rmse_n <= dg.chosen.rmse_n * 1.01  # the joint estimate of the sim law fits at least as well
-    assert np.array_equal(a.values, dg.chosen.values)  # measured offset: the traces fix it
+    assert a.rmse_n <= dg.model.rmse_n * 1.01  # the joint estimate of the sim law fits at least as well
+    assert dg.effects[0].form == "vented_reading" and dg.model.theta.size == 0  # measured: the traces fix it
     # refitting is deterministic, and with no candidate the simulation alone is re-estimated
-    again = joint_fit(al, candidate("pressure_offset"), dg.chosen)
+    again = joint_fit(al, dg.ctx, dg.model)
     assert np.allclose(again.prediction, a.prediction)
-    plain = joint_fit(al, None, None)
-    assert plain.values.size == 0 and plain.rmse_n > a.rmse_n
+    plain = joint_fit(al, dg.ctx, None)
+    assert plain.df == 0.0 and plain.rmse_n > a.rmse_n
 
 
 def test_report_carries_the_sim_curve_shift_and_after_keys(tmp_path):
@@ -93,7 +92,7 @@ def test_report_carries_the_sim_curve_shift_and_after_keys(tmp_path):
     )
     rep = reconcile_data(from_frames("sim", traces=sim_c.traces), from_frames("real", traces=real_c.traces), tmp_path)
     f = rep.doc["fit"]
-    assert set(f["after"]) == {"rmse_n", "bic"}
+    assert set(f["after"]) >= {"rmse_n", "bic"}
     shift = f["sim_curve_shift"]
     assert len(shift["z"]) >= 1 and shift["penalty_chi2"] >= 0
     assert f["after"]["rmse_n"] <= 1.2 * rep.doc["repeat_scatter_n"]
@@ -106,4 +105,4 @@ def test_none_verdict_has_no_joint_fit(tmp_path):
     rep = reconcile_data(from_frames("sim", traces=sim_c.traces), from_frames("real", traces=real_c.traces), tmp_path)
     assert rep.effect_name == "none"
     assert "sim_curve_shift" not in rep.doc["fit"]
-    assert rep.doc["fit"]["after"] == rep.doc["fit"]["before"]
+    assert rep.doc["fit"]["after"] == rep.doc["fit"]["before"] and rep.doc["fit"]["after_kind"] == "none"

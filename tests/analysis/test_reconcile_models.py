@@ -6,8 +6,9 @@ import pandas as pd
 from jamrig_analysis.io import from_frames
 from jamrig_analysis.reconcile.align import sim_curve
 from jamrig_analysis.reconcile.candidates import candidate, true_vacuum_kpa
-from jamrig_analysis.reconcile.diagnose import build_context
-from jamrig_analysis.reconcile.locate import combined_significance, previous_vacuum_kpa, within_setpoint_z
+from jamrig_analysis.reconcile.fit import predict
+from jamrig_analysis.reconcile.locate import combined_significance, locate, previous_vacuum_kpa, within_setpoint_z
+from jamrig_analysis.reconcile.measure import build_context
 
 SPS = (0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0)
 
@@ -53,8 +54,10 @@ def test_no_grip_floor_below_a_jamming_threshold():
     real = from_frames("real", summary=_summary(np.random.default_rng(5), 9))
     from jamrig_analysis.reconcile.align import align
 
-    ctx = build_context(align(sim, real))
-    pred = candidate("jamming_threshold").predict(np.array([45.0, 1.0]), ctx)
+    al = align(sim, real)
+    ctx = build_context(al, locate(al))
+    logistic = next(t for t in candidate("jamming_threshold").build(ctx) if t.form == "logistic")
+    pred = predict((logistic,), np.array([45.0, 1.0, 0.0]), ctx)
     low = ctx.pressure_kpa < 30.0
     assert np.allclose(pred[low], ctx.curve.no_grip_n, atol=1e-3)
     assert np.all(pred[ctx.pressure_kpa > 60.0] > 10.0)

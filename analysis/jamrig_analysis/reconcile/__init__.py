@@ -34,13 +34,21 @@ def verdict_lines(report: Report) -> list[str]:
         first = f"mismatch: {m['signal']} ({m['feature']}) phase {m['phase']}, {rng}, {m['significance']:.1f} sigma"
     else:
         first = f"mismatch: none significant (largest {m['significance']:.1f} sigma vs repeat scatter)"
-    par = ", ".join(f"{k}={v['value']:.3g}±{v['stderr']:.2g} {v['unit']}" for k, v in e["parameters"].items())
-    onset = f", onset {e['onset_kpa']:.1f} kPa" if e.get("onset_kpa") is not None else ""
-    second = f"effect: {e['name']}{onset}" + (f" ({par})" if par else "")
-    if e["name"] == "unexplained" and e["alternatives"]:
-        second += " - closest: " + ", ".join(a["name"] for a in e["alternatives"][:3])
+    parts = []
+    for eff in report.doc["effects"] or [e]:
+        par = ", ".join(f"{k}={v['value']:.3g}±{v['stderr']:.2g} {v['unit']}" for k, v in eff["parameters"].items())
+        parts.append(eff["name"] + (f" ({par})" if par else ""))
+    second = "effect: " + " + ".join(parts)
+    if e["name"] == "unexplained":
+        d = report.doc.get("discrepancy") or {}
+        if d.get("text"):
+            second += f" - {d['text']}"
+        if e["alternatives"]:
+            second += " - closest: " + ", ".join(a["name"] for a in e["alternatives"][:3])
+    elif e["name"] == "insufficient_data":
+        second += " - needs " + "; ".join(e.get("needs", []))
     third = (
-        f"fit: RMSE {f['before']['rmse_n']:.3g} N -> {f['after']['rmse_n']:.3g} N, "
+        f"fit: RMSE {f['before']['rmse_n']:.3g} N -> {f['after']['rmse_n']:.3g} N ({f['after_kind']}), "
         f"BIC {f['before']['bic']:.1f} -> {f['after']['bic']:.1f}; report {report.paths['md']}"
     )
     return [first, second, third]

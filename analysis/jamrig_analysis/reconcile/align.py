@@ -27,15 +27,53 @@ FEATURE_COLUMNS: tuple[str, ...] = (
     "release_displacement_mm",
     "stiffness_n_per_mm",
     "grip_stiffness_n_per_mm",
+    "peak_plateau_fraction",
+    "overshoot_kpa",
+    "sample_rate_hz",
     *SUM_COLUMNS,
 )
 GRIPPED_NOISE_MULTIPLE = 20.0
 EDGE_SAMPLES = 3
+PLATEAU_BAND = 0.02  # the top band of a lift: within 2 % (or 3 noise sigmas) of its peak
+OVERSHOOT_MEDIAN = 5  # samples in the running median of the phase-5 vacuum
 
 
-def _median_window(v: np.ndarray, i: int, half: int = EDGE_SAMPLES) -> float:
-    lo, hi = max(i - half, 0), min(i + half + 1, v.size)
-    return float(np.median(v[lo:hi]))
+def _median_before(v: np.ndarray, i: int, n: int = EDGE_SAMPLES) -> float:
+    """Median of the n samples up to and including sample i (the vacuum at the peak: once the bag lets go,
+    a leak driven by the pull stops and the pump restores the vacuum)."""
+    return float(np.median(v[max(i - n + 1, 0) : i + 1]))
+
+
+def plateau_fraction(f_lift: np.ndarray, peak_n: float, noise_n: float) -> float:
+    """Share of a lift's rise (from 10 % of the peak to the last conversion in its top band, before the release)
+    spent in the top band, minus what a straight rise spends there: ~0 for a steady rise that lets go suddenly,
+    large for a flat-topped (saturated) reading. Repeated samples of one held conversion count once; a clipped
+    reading repeats the limit only up to the noise of the tare, so it still counts every conversion."""
+    if peak_n <= 0:
+        return float("nan")
+    # one value per load-cell conversion: a sample repeating the previous one is the ADC's held reading
+    f_lift = f_lift[np.concatenate([[True], np.diff(f_lift) != 0])]
+    band = max(PLATEAU_BAND * peak_n, 3.0 * noise_n)
+    top = np.flatnonzero(f_lift >= peak_n - band)
+    start = np.flatnonzero(f_lift > 0.1 * peak_n)
+    if top.size == 0 or start.size == 0 or top[-1] - start[0] < 4:
+        return float("nan")
+    rise = f_lift[start[0] : top[-1] + 1]
+    observed = float(np.mean(rise >= peak_n - band))
+    # a straight rise has the peak conversion itself in the band, and band / rise of the others
+    return observed - min(max(band / (0.9 * peak_n), 1.0 / rise.size), 1.0)
+
+
+def overshoot_kpa(p: np.ndarray, phase: np.ndarray) -> float:
+    """Phase-5 vacuum overshoot: the running-median peak of phase 5 above the 95th percentile of its second half
+    (the regulated hold with its ripple)."""
+    p5 = p[phase == 5]
+    if p5.size < 4 * OVERSHOOT_MEDIAN:
+        return float("nan")
+    k = OVERSHOOT_MEDIAN
+    win = np.lib.stride_tricks.sliding_window_view(p5, k)
+    med = np.median(win, axis=1)
+    return float(med.max() - np.percentile(med[med.size // 2 :], 95))
 
 
 def trace_features(data: CampaignData) -> pd.DataFrame:
@@ -63,7 +101,7 @@ def trace_features(data: CampaignData) -> pd.DataFrame:
         dur = float(t[lift[-1]] - t0)
         speed = float((x[lift[0]] - x[lift[-1]]) / dur) if dur > 0 else np.nan
         p_start = float(np.median(p[lift[: 2 * EDGE_SAMPLES + 1]]))
-        p_peak = _median_window(p, k)
+        p_peak = _median_before(p, k)
         vented = ph == 2
         t_tare = float(t[vented][-1]) if vented.any() else float(t[0])
         pre = (ph == 2) | (ph == 3)
@@ -73,11 +111,12 @@ def trace_features(data: CampaignData) -> pd.DataFrame:
         rel = float(x[lift[0]] - x[k])
         fpk = float(f[k])
         noise = float(cyc.loc[(cyc["setpoint_kpa"] == sp) & (cyc["repeat"] == rep), "noise_n"].iloc[0])
-        gripped = fpk > GRIPPED_NOISE_MULTIPLE * max(noise, 1e-6)
+        gripped = sp > VENTED_KPA and fpk > GRIPPED_NOISE_MULTIPLE * max(noise, 1e-6)
         rise = lift[(lift <= k) & (f[lift] > 0.1 * fpk) & (f[lift] < 0.9 * fpk)] if gripped else lift[:0]
         k_grip = float(np.polyfit(x[lift[0]] - x[rise], f[rise], 1)[0]) if rise.size >= 5 else np.nan
         ambient = float(np.median(p[vented])) if vented.any() else np.nan
         hold = hold_pressure_kpa(t, p, ph)
+        rate = float((t.size - 1) / np.ptp(t)) if t.size > 1 and np.ptp(t) > 0 else np.nan
         rows.append(
             {
                 "setpoint_kpa": float(sp),
@@ -96,6 +135,9 @@ def trace_features(data: CampaignData) -> pd.DataFrame:
                 "release_displacement_mm": rel if gripped else np.nan,
                 "stiffness_n_per_mm": fpk / rel if rel > 1e-9 and gripped else np.nan,
                 "grip_stiffness_n_per_mm": k_grip,
+                "peak_plateau_fraction": plateau_fraction(f[lift], fpk, noise) if gripped else np.nan,
+                "overshoot_kpa": overshoot_kpa(p, ph),
+                "sample_rate_hz": rate,
                 **cycle_sums(t, p, ph, k, ambient),
             }
         )
@@ -225,7 +267,7 @@ def _no_grip_level(sim: CampaignData, fallback: CampaignData | None) -> float:
 def sim_curve(sim: CampaignData, real: CampaignData | None = None) -> SimCurve:
     """Per-setpoint mean and standard error of the simulated peaks, smoothed in vacuum when the means allow.
 
-    A straight line (else a parabola) through the gripping setpoints' means replaces them when the means do
+    A straight line through the gripping setpoints' means replaces them when the means do
     not reject it (chi-square against the pooled scatter model): a DEM's few seeds per setpoint scatter, the
     underlying law is smooth in vacuum. Vented (0 kPa) setpoints keep their own mean: no grip forms there,
     the peak is the load cell's noise, not a point of the grip law.
@@ -246,7 +288,8 @@ def sim_curve(sim: CampaignData, real: CampaignData | None = None) -> SimCurve:
     smoothing = "means"
     grip = sp > VENTED_KPA  # vented setpoints form no grip: they keep their own mean, off the grip law
     x, y, e = sp[grip], m[grip], sem[grip]
-    for deg, name in ((1, "line"), (2, "parabola")):
+    # only the paper's law (a line): a parabola through a curved law is biased at its ends, where effects act
+    for deg, name in ((1, "line"),):
         if x.size < deg + 3 or not np.all(e > 0):
             break
         coef, coef_cov = np.polyfit(x, y, deg, w=1.0 / e, cov="unscaled")
@@ -273,6 +316,25 @@ def sim_curve(sim: CampaignData, real: CampaignData | None = None) -> SimCurve:
         cov_n=cov,
         dof=dof,
     )
+
+
+def cycle_sigma(al: Aligned, with_sim: bool = True) -> np.ndarray:
+    """Per-cycle standard deviation of the peak force: the recording's pooled scatter model (an absolute floor
+    plus a scatter relative to the force, align.scatter_model) at the cycle's setpoint, with the sim curve's
+    standard error added in quadrature unless with_sim is False."""
+    c = al.cycles
+    g = c.groupby("setpoint_kpa", sort=True)["peak_force_n"]
+    mean, std, cnt = g.mean(), g.std(ddof=1), g.count()
+    noise = float(np.nanmedian(c["noise_n"])) if c["noise_n"].notna().any() else float("nan")
+    raw = std.to_numpy(dtype=np.float64)
+    pooled = float(np.nanmedian(raw)) if np.isfinite(raw).any() else max(noise, 1e-3) if np.isfinite(noise) else 1.0
+    raw = np.where(np.isfinite(raw), raw, pooled)
+    model = scatter_model(mean.index.to_numpy(), mean.to_numpy(), raw, cnt.to_numpy(), noise)
+    per = dict(zip(mean.index.to_numpy(), model, strict=True))
+    s = np.array([per[v] for v in c["setpoint_kpa"].to_numpy()])
+    floor = max(noise if np.isfinite(noise) else 0.0, 0.05 * pooled, 1e-6)
+    sem = c["sim_sem_n"].to_numpy() if with_sim else 0.0
+    return np.sqrt(np.maximum(s, floor) ** 2 + sem**2)
 
 
 def align(sim: CampaignData, real: CampaignData) -> Aligned:

@@ -70,7 +70,7 @@ def cycle_sums(t: np.ndarray, p: np.ndarray, phase: np.ndarray, k_peak: int, amb
             out.update(p5_stt=stt, p5_sti=sti, p5_sii=sii, p5_sty=sty, p5_siy=siy)
     lift = np.flatnonzero(phase == 6)
     seg = lift[lift <= k_peak]
-    if seg.size >= MIN_SAMPLES and hold - float(np.median(q[max(k_peak - 3, 0) : k_peak + 4])) > LEAK_VISIBLE_KPA:
+    if seg.size >= MIN_SAMPLES and hold - float(np.median(q[max(k_peak - 2, 0) : k_peak + 1])) > LEAK_VISIBLE_KPA:
         _, sti, sii, _, siy = _demeaned_sums(t[seg], q[seg])
         out.update(p6_sti=sti, p6_sii=sii, p6_siy=siy)
     return out

@@ -8,19 +8,21 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
-from jamrig_analysis.reconcile.align import Aligned
+from jamrig_analysis.reconcile.align import VENTED_KPA, Aligned, cycle_sigma
+from jamrig_analysis.reconcile.gp import fit_gp, noise_covariance
 
 Z_CAP = 40.0
 POINT_Z = 3.0
 SUMMARY_ALPHA_Z = 3.0
 TRACE_ALPHA_Z = 5.0
 CYCLE_ALPHA_Z = 3.5
-VENTED_KPA = 0.5
-LOOK_WEIGHTS = {"omnibus": 0.25, "gain": 0.5, "trend": 0.25}  # shares of the peak-force false-alarm budget
+# shares of the peak-force false-alarm budget (pooled: the lack-of-fit test with the pooled scatter model)
+LOOK_WEIGHTS = {"omnibus": 0.15, "pooled": 0.15, "gp": 0.2, "gain": 0.35, "trend": 0.15}
 # cycle-level peak-force tests (within-setpoint deviations against the cycle order), not trace features
 CYCLE_FEATURES: dict[str, str] = {
     "peak_force_history": "previous cycle's vacuum",
     "peak_force_run_order": "run order",
+    "peak_force_serial": "previous cycle's own deviation",
 }
 
 # feature -> (signal name, phase, absolute reference when the sim has no traces, resolution floor)
@@ -32,6 +34,8 @@ TRACE_FEATURES: dict[str, tuple[str, int, float | None, float]] = {
     "grip_stiffness_n_per_mm": ("force_n", 6, None, 0.03),  # ~1 % of a grip: slope resolution at 50 Hz
     "release_displacement_mm": ("position_mm", 6, None, 0.01),
     "lift_speed_mm_s": ("position_mm", 6, None, 0.005),
+    "peak_plateau_fraction": ("force_n", 6, 0.0, 0.03),  # flat-topped lifts (saturation)
+    "overshoot_kpa": ("pressure_kpa", 5, 0.0, 0.2),
 }
 # operating conditions, reported but not mismatches by themselves
 INFORMATIONAL = frozenset({"lift_speed_mm_s", "release_displacement_mm"})
@@ -49,6 +53,7 @@ class Signal:
     repeats: list[int] | None
     description: str
     per_setpoint: pd.DataFrame
+    direction: float = 0.0  # sign of the difference (recording minus reference) where it is significant
 
     @property
     def detected(self) -> bool:
@@ -136,6 +141,47 @@ def _range(sp: np.ndarray, z: np.ndarray) -> list[float] | None:
     return [float(sp[lo]), float(sp[hi])]
 
 
+def lack_of_fit(
+    al: Aligned, pred: np.ndarray, df: float, sigma_real: np.ndarray
+) -> tuple[float, np.ndarray]:
+    """Lack of fit of a model's per-setpoint means against the observed means, in sigma, and the per-setpoint
+    normal scores of the mean residuals.
+
+    r = observed mean - model mean per setpoint, V = diag(s^2 / n) + the sim curve's covariance, with s the
+    recording's pooled scatter model rescaled by the within-setpoint chi-square (so a scatter model that is off
+    by a factor cancels); r' V^-1 r / (g - df) against F(g - df, n - g). It pools the scatter over every
+    setpoint, so it sees a shape the model misses where the per-setpoint t tests (few repeats each) do not.
+    """
+    c = al.cycles
+    sp = c["setpoint_kpa"].to_numpy()
+    y = c["peak_force_n"].to_numpy(dtype=np.float64)
+    keys, inv = np.unique(sp, return_inverse=True)
+    g, n = keys.size, y.size
+    cnt = np.bincount(inv).astype(np.float64)
+    ybar = np.bincount(inv, weights=y) / cnt
+    mbar = np.bincount(inv, weights=pred) / cnt
+    within = float(np.sum(((y - ybar[inv]) / sigma_real) ** 2))
+    dof_w = n - g
+    if dof_w <= 0 or g - df < 1.0:
+        return 0.0, np.zeros(0)
+    scale = max(within / dof_w, 1e-12)
+    s2 = np.bincount(inv, weights=sigma_real**2) / cnt * scale
+    v = np.diag(s2 / cnt) + al.curve.cov_at(keys)
+    r = ybar - mbar
+    try:
+        stat = float(r @ np.linalg.solve(v, r))
+    except np.linalg.LinAlgError:
+        return 0.0, np.zeros(0)
+    dof = g - df
+    per = r / np.sqrt(np.diag(v))
+    return p_to_z(float(sps.f.sf(stat / dof, dof, dof_w))), per
+
+
+def lack_of_fit_z(al: Aligned, pred: np.ndarray, df: float, sigma_real: np.ndarray) -> float:
+    """The lack-of-fit significance alone."""
+    return lack_of_fit(al, pred, df, sigma_real)[0]
+
+
 def summary_signal(al: Aligned) -> Signal:
     """Peak-force mismatch per setpoint: Welch t of the mean residual against recording scatter + sim error."""
     c = al.cycles
@@ -158,6 +204,22 @@ def summary_signal(al: Aligned) -> Signal:
     # Gaussianised residuals (t -> normal score per setpoint) with the full covariance
     grip = np.maximum(al.curve.force_n(sp) - al.curve.no_grip_n, 0.0)
     sig, parts = combined_significance(sp, z * se, np.diag(v_real) + cov_sim, grip)
+    # the same residuals against the recording's pooled scatter model: few repeats per setpoint estimate their own
+    # scatter poorly (t with 2 dof for 3 repeats), the pooled model borrows it from every setpoint
+    model = (c["peak_force_n"] - c["residual_n"]).to_numpy(dtype=np.float64)
+    pooled_z, z_pool = lack_of_fit(al, model, 0.0, cycle_sigma(al, with_sim=False))
+    parts["pooled"] = pooled_z
+    p_pooled = float(2.0 * sps.norm.sf(pooled_z)) if pooled_z > 0 else 1.0
+    sig = max(sig, p_to_z(min(1.0, p_pooled / LOOK_WEIGHTS["pooled"])) if pooled_z > 0 else 0.0)
+    # and a smooth discrepancy over vacuum of any shape (GP likelihood ratio, gp.py), the sim curve's error in its noise
+    sigma_real = cycle_sigma(al, with_sim=False)
+    gp_z = fit_gp(c["setpoint_kpa"].to_numpy(dtype=np.float64), c["residual_n"].to_numpy(dtype=np.float64),
+                  noise_covariance(al, sigma_real, with_sim=True)).z
+    p_gp = float(sps.norm.sf(gp_z)) if gp_z > 0 else 1.0
+    sig = max(sig, p_to_z(min(1.0, p_gp / LOOK_WEIGHTS["gp"])) if gp_z > 0 else 0.0)
+    parts["gp"] = gp_z
+    if float(n.min()) < 5 and z_pool.size == z.size:
+        z = np.where(np.abs(z_pool) > np.abs(z), z_pool, z)
     table = pd.DataFrame({"setpoint_kpa": sp, "mean_residual_n": mean_res.to_numpy(), "se_n": se, "z": z})
     c2 = c.assign(dev=c["residual_n"] - g["residual_n"].transform("mean"))
     rep = c2.groupby("repeat")["dev"].agg(["mean", "count"])
@@ -214,8 +276,31 @@ def within_setpoint_z(cycles: pd.DataFrame, residual: np.ndarray, covariate: np.
     return z, float(np.sum(u * x) / sxx)
 
 
+def serial_z(cycles: pd.DataFrame, residual: np.ndarray) -> float:
+    """Lag-1 correlation, in run order, of the gripping cycles' within-setpoint standardised deviations (signed z).
+
+    Independent cycles give ~N(0, 1); alternating bags or a periodic disturbance give |z| large. An unmodelled
+    packing memory gives a negative value (consecutive vacuum steps are anti-correlated)."""
+    df = pd.DataFrame({"sp": cycles["setpoint_kpa"].to_numpy(), "r": residual, "run": cycles["run_index"].to_numpy()})
+    df = df[df["sp"] > VENTED_KPA]
+    g = df.groupby("sp")["r"]
+    sd = g.transform(lambda v: v.std(ddof=1))
+    keep = (g.transform("count") >= 3) & (sd > 0) & np.isfinite(sd)
+    df = df[keep]
+    if len(df) < 8:
+        return 0.0
+    u = ((df["r"] - df.groupby("sp")["r"].transform("mean")) / sd[keep]).to_numpy()
+    u = u[np.argsort(df["run"].to_numpy(), kind="stable")]
+    a, b = u[:-1], u[1:]
+    den = float(np.sqrt(np.sum(a**2) * np.sum(b**2)))
+    if den <= 0:
+        return 0.0
+    return float(np.sum(a * b) / den * np.sqrt(a.size))
+
+
 def cycle_signals(al: Aligned, residual: np.ndarray | None = None) -> list[Signal]:
-    """Peak force against the cycle order: the previous cycle's vacuum (packing memory) and run order (wear)."""
+    """Peak force against the cycle order: the previous cycle's vacuum (packing memory), run order (wear) and
+    the previous cycle's own deviation (serial correlation)."""
     c = al.cycles
     res = (c["peak_force_n"] - c["sim_force_n"]).to_numpy() if residual is None else residual
     sp = c["setpoint_kpa"].to_numpy(dtype=np.float64)
@@ -229,8 +314,34 @@ def cycle_signals(al: Aligned, residual: np.ndarray | None = None) -> list[Signa
             f"within-setpoint peak-force deviations correlate with the {CYCLE_FEATURES[feature]} "
             f"({z:+.1f} sigma, {slope:+.3g} repeat-sigma per unit)"
         )
-        out.append(Signal(feature, "peak_force_n", sig, None, 6, None, desc, tab))
+        out.append(Signal(feature, "peak_force_n", sig, None, 6, None, desc, tab, float(np.sign(z))))
+    z = serial_z(c, res)
+    desc = f"consecutive cycles' peak-force deviations correlate ({z:+.1f} sigma, lag 1 in run order)"
+    out.append(Signal("peak_force_serial", "peak_force_n", _two_sided_z(z), None, 6, None, desc,
+                      pd.DataFrame({"z": [z]}), float(np.sign(z))))
     return out
+
+
+def _sim_reference_at(
+    sims: pd.DataFrame, feature: str, sim_sp: np.ndarray, sp: float, floor: float
+) -> tuple[float, float, float] | None:
+    """(mean, variance of the mean, dof) of the simulation's feature at setpoint sp: its own cycles there, else
+    interpolated between the two simulated setpoints around it; None outside the simulated range."""
+
+    def at(x: float) -> tuple[float, float, float]:
+        w = sims.loc[np.isclose(sims["setpoint_kpa"], x), feature].to_numpy()
+        sd = max(float(np.std(w, ddof=1)) if w.size > 1 else 0.0, floor)
+        return float(np.mean(w)), sd**2 / w.size, float(max(w.size - 1, 1))
+
+    hit = np.flatnonzero(np.isclose(sim_sp, sp))
+    if hit.size:
+        return at(float(sim_sp[hit[0]]))
+    if sim_sp.size < 2 or sp < sim_sp[0] or sp > sim_sp[-1]:
+        return None
+    j = int(np.searchsorted(sim_sp, sp)) - 1
+    (m0, v0, d0), (m1, v1, d1) = at(float(sim_sp[j])), at(float(sim_sp[j + 1]))
+    a = (sp - sim_sp[j]) / (sim_sp[j + 1] - sim_sp[j])
+    return (1 - a) * m0 + a * m1, (1 - a) ** 2 * v0 + a**2 * v1, min(d0, d1)
 
 
 def trace_signal(al: Aligned, feature: str) -> Signal | None:
@@ -245,29 +356,26 @@ def trace_signal(al: Aligned, feature: str) -> Signal | None:
     if sims is None and absolute is None:
         return None
     rows = []
+    sim_sp = np.sort(sims["setpoint_kpa"].unique()) if sims is not None else np.zeros(0)
     for sp, g in real.groupby("setpoint_kpa", sort=True):
         v = g[feature].to_numpy()
         n = v.size
         s = max(float(np.std(v, ddof=1)) if n > 1 else 0.0, floor)
         if sims is not None:
-            w = sims.loc[np.isclose(sims["setpoint_kpa"], sp), feature].to_numpy()
-            if w.size == 0:
-                w = sims.loc[
-                    sims["setpoint_kpa"]
-                    == sims["setpoint_kpa"].iloc[int(np.argmin(np.abs(sims["setpoint_kpa"].to_numpy() - sp)))],
-                    feature,
-                ].to_numpy()
-            m = float(np.mean(w))
-            sw = max(float(np.std(w, ddof=1)) if w.size > 1 else 0.0, floor)
-            vr, vs = s**2 / n, sw**2 / w.size
-            dof = (vr + vs) ** 2 / (vr**2 / max(n - 1, 1) + vs**2 / max(w.size - 1, 1))
-            ref = m
+            ref_var = _sim_reference_at(sims, feature, sim_sp, float(sp), floor)
+            if ref_var is None:
+                continue  # outside the simulated setpoints with this feature: nothing to compare with
+            ref, vs, dof_s = ref_var
+            vr = s**2 / n
+            dof = (vr + vs) ** 2 / (vr**2 / max(n - 1, 1) + vs**2 / max(dof_s, 1.0))
         else:
             ref = float(absolute if absolute is not None else 0.0)
             vr, vs = s**2 / n, 0.0
             dof = max(n - 1, 1)
         diff = float(np.mean(v) - ref)
         rows.append((float(sp), diff, np.sqrt(vr + vs), dof))
+    if not rows:
+        return None
     tab = pd.DataFrame(rows, columns=["setpoint_kpa", "difference", "se", "dof"])
     sig, z = _combine_t(tab["difference"].to_numpy() / tab["se"].to_numpy(), tab["dof"].to_numpy())
     tab["z"] = z
@@ -277,12 +385,35 @@ def trace_signal(al: Aligned, feature: str) -> Signal | None:
         f"{feature} (phase {phase}) differs from {ref_name} by {tab['difference'].iloc[worst]:+.3g} at "
         f"{tab['setpoint_kpa'].iloc[worst]:g} kPa ({z[worst]:+.1f} sigma); overall {sig:.1f} sigma"
     )
-    return Signal(feature, signal, sig, _range(tab["setpoint_kpa"].to_numpy(), z), phase, None, desc, tab)
+    direction = float(np.sign(np.sum(z * np.abs(z))))
+    return Signal(feature, signal, sig, _range(tab["setpoint_kpa"].to_numpy(), z), phase, None, desc, tab, direction)
+
+
+def saturation_signal(al: Aligned) -> Signal:
+    """Peaks piling up at one level: how many gripping cycles peak within the load cell's noise of the largest
+    peak, against the count expected if the top peaks were spread continuously over their range (Poisson).
+    A saturated load cell (or amplifier) reads its limit for every grip that exceeds it."""
+    c = al.cycles
+    y = np.sort(c.loc[c["setpoint_kpa"] > VENTED_KPA, "peak_force_n"].to_numpy(dtype=np.float64))[::-1]
+    noise = float(np.nanmedian(c["noise_n"])) if c["noise_n"].notna().any() else 0.0
+    sig, k, level = 0.0, 0, float("nan")
+    if y.size >= 6:
+        tol = max(3.0 * noise, 1e-4 * abs(y[0]), 1e-9)
+        k = int(np.sum(y >= y[0] - tol))
+        top = y[: min(k + max(10, y.size // 5), y.size)]
+        spread = float(top[0] - top[-1])
+        if k >= 3 and spread > tol:
+            lam = (top.size - 1) * tol / spread
+            sig = p_to_z(float(sps.poisson.sf(k - 2, lam)))
+        level = float(y[0])
+    table = pd.DataFrame({"ties": [k], "level_n": [level]})
+    desc = f"{k} gripping cycles peak within the load-cell noise of the largest peak ({level:.4g} N): {sig:.1f} sigma"
+    return Signal("saturated_peaks", "force_n", sig, None, 6, None, desc, table, 1.0)
 
 
 def locate(al: Aligned) -> list[Signal]:
     """All signals (summary first, then trace features), each with its significance in sigma."""
-    out = [summary_signal(al), *cycle_signals(al)]
+    out = [summary_signal(al), *cycle_signals(al), saturation_signal(al)]
     if al.real_has_traces:
         for feat in TRACE_FEATURES:
             s = trace_signal(al, feat)

@@ -1,4 +1,4 @@
-"""Analysis figures: peak extraction rate, reconcile wall time on a paper-sized campaign, reconcile-bench."""
+"""Analysis figures: peak extraction rate, reconcile wall time on a paper-sized campaign, reconcile accuracy bench."""
 
 from __future__ import annotations
 
@@ -46,25 +46,52 @@ def reconcile_figure() -> Figure:
 
 
 def bench_figures(trials: int = 200) -> list[Figure]:
-    from jamrig_analysis.reconcile.bench import reconcile_bench
+    from jamrig.bench.reconcile_accuracy import reconcile_bench
 
+    out: list[Figure] = []
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        doc = reconcile_bench(trials, 7, Path(tmp), workers=2)
+        doc = reconcile_bench(trials, 7, Path(tmp), workers=2, generator="independent", progress=False)
         wall = time.perf_counter() - t0
+        mirror = reconcile_bench(trials // 2, 7, Path(tmp) / "sim", workers=2, generator="sim", progress=False)
     s = doc["summary"]
-    acc, fp = float(s["accuracy"]), float(s["false_positive_rate"] or 0.0)
-    within = s.get("named_within_1p2_scatter_rate")
-    return [
-        Figure(f"reconcile-bench wall time, {trials} trials", wall, "s", "target 300 s", 300.0, "<= 300 s",
-               met=at_most(wall, 300.0), note="2 worker processes"),
-        Figure("reconcile-bench identification accuracy", acc, "1", "target 0.90", 0.90, ">= 0.90",
-               met=at_least(acc, 0.90), note=f"{trials} blind trials, seed 7"),
-        Figure("reconcile-bench false-positive rate", fp, "1", "target 0.05", 0.05, "<= 0.05", met=at_most(fp, 0.05),
-               note="effect-free trials named an effect"),
-        Figure("reconcile-bench named fits within 1.2 x repeat scatter", float(within or 0.0), "1", "target 1.0",
-               1.0, "= 1.0", met=within == 1.0, note="fraction of trials where an effect was named"),
+    note = f"independent generator, {trials} blind trials, seed 7"
+
+    def val(v: float | None) -> float:
+        return float("nan") if v is None else float(v)
+
+    clear, both = val(s["single_clear_accuracy"]), val(s["pair_both_named_rate"])
+    fp, oov, never = val(s["false_positive_rate"]), val(s["oov_wrong_name_rate"]), val(s["after_never_worse_rate"])
+    out += [
+        Figure(f"reconcile-bench wall time, {trials} independent trials", wall, "s", "target 300 s", 300.0,
+               "<= 300 s", met=at_most(wall, 300.0), note="2 worker processes, GP comparisons included"),
+        Figure("reconcile-bench single effects named at delta chi2 >= 100", clear, "1", "target 0.90", 0.90,
+               ">= 0.90", met=at_least(clear, 0.90), note=f"{s['single_clear_trials']} trials; {note}"),
+        Figure("reconcile-bench both effects named (two at once)", both, "1", "target 0.60", 0.60, ">= 0.60",
+               met=at_least(both, 0.60), note=note),
+        Figure("reconcile-bench false-positive rate", fp, "1", "target 0.02", 0.02, "<= 0.02", met=at_most(fp, 0.02),
+               note="no-effect trials that named an effect; " + note),
+        Figure("reconcile-bench wrong names on out-of-vocabulary physics", oov, "1", "target 0.05", 0.05, "<= 0.05",
+               met=at_most(oov, 0.05), note=note),
+        Figure("reconcile-bench after-fit never worse than before", never, "1", "target 1.0", 1.0, "= 1.0",
+               met=never == 1.0, note="share of trials with RMSE after <= before"),
     ]
+    for key, label in (("loso_vs_gp", "leave-one-setpoint-out"), ("extrapolation_vs_gp", "extrapolation above 50 kPa")):
+        g = s[key]
+        share, worst = val(g.get("share_at_most_gp")), val(g.get("max_ratio"))
+        out += [
+            Figure(f"reconcile-bench {label}: corrected model at most the GP discrepancy's error", share, "1",
+                   "target 0.80", 0.80, ">= 0.80", met=at_least(share, 0.80),
+                   note=f"{g.get('trials', 0)} trials with an effect; median ratio {val(g.get('median_ratio')):.3g}"),
+            Figure(f"reconcile-bench {label}: worst ratio to the GP discrepancy's error", worst, "1", "target 1.1",
+                   1.1, "<= 1.1", met=at_most(worst, 1.1), note="Kennedy-O'Hagan: simulation + GP(RBF + white)"),
+        ]
+    m = mirror["summary"]
+    acc = val(m["accuracy"])
+    out.append(Figure("reconcile-bench accuracy on the simulated rig's own formulas (mirror)", acc, "1",
+                      "target 0.90", 0.90, ">= 0.90", met=at_least(acc, 0.90),
+                      note=f"{trials // 2} trials, generator sim: how well reconcile recovers its classic laws"))
+    return out
 
 
 def figures() -> list[Figure]:

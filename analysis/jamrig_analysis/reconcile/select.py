@@ -1,0 +1,352 @@
+"""Choose the explanation: every family's best form, pairs of families, and the rules that name one, two or none.
+
+Score of a model = BIC of the peak forces (chi-square + effective df x ln n) - the chi-square of the trace
+signals it explains (each detected trace feature a family shows, z^2 capped) - a prior for rate dependence when
+the lift speeds differ + PAIR_PENALTY per effect beyond the first. The best-scoring model is named when it gains
+>= BIC_MIN_GAIN over the simulation as is, predicts held-out setpoints and repeats at least as well, and leaves no
+structured residual; a model that leaves structure but explains most of the mismatch is named with that caveat
+(its structure located). Otherwise the verdict is `unexplained` (a reference shape that fits as well as any
+family, or nothing that fits) or, without enough data to test, `insufficient_data`.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.stats import spearmanr
+
+from jamrig_analysis.reconcile.align import Aligned
+from jamrig_analysis.reconcile.candidates import CANDIDATES, REFERENCES, Family
+from jamrig_analysis.reconcile.context import ModelContext
+from jamrig_analysis.reconcile.fit import ModelFit, cross_validate, fit_model, predict
+from jamrig_analysis.reconcile.locate import Signal, cycle_signals, lack_of_fit_z, p_to_z, serial_z, summary_signal
+
+BIC_MIN_GAIN = 10.0
+BIC_AMBIGUOUS = 2.0
+SIGNATURE_MARGIN = 2.0  # a shaped family must beat the uniform gain by this much
+PAIR_PENALTY = 10.0  # a second effect must gain as much as a first one
+MEASURED_MARGIN = 10.0  # a form measured on the traces is kept unless a fitted form beats it by this much
+FLEXIBLE_MARGIN = 4.0  # a parametric law is kept unless a flexible curve beats it by this much
+STRUCTURE_Z = 3.5
+TREND_Z = 3.5
+SERIAL_Z = 3.5
+CANCEL_RATIO = 1.5  # an effect of a pair alone changing the force this much more than the pair: they cancel
+EXPLAINED_SHARE = 0.9  # named with a caveat when it explains this share of the excess chi-square ...
+CAVEAT_Z = 5.0  # ... and what it leaves is below this significance
+EVIDENCE_Z_CAP = 25.0
+RATE_PRIOR = 6.0
+POOL = 3  # pairs are also tried among the next best singles up to this rank
+SHAPED = ("membrane_stretch", "jamming_threshold")
+UNJAMMED_RATIO = 0.6  # at the lowest gripping setpoint a threshold leaves at most this share of the grip
+
+
+@dataclass
+class FamilyFit:
+    """One family on these data: every form tried and the best one (or why none could be tried)."""
+
+    family: Family
+    forms: list[ModelFit] = field(default_factory=list)
+    evidence_z: float = 0.0
+    excluded: str | None = None
+
+    @property
+    def best(self) -> ModelFit | None:
+        """The form with the lowest BIC; a form measured on the traces unless a fitted one is clearly better, and a
+        parametric law unless a flexible curve is clearly better."""
+        if not self.forms:
+            return None
+        best = min(self.forms, key=lambda f: f.bic)
+        meas = [f for f in self.forms if all(t.measured for t in f.terms)]
+        if meas:
+            m = min(meas, key=lambda f: f.bic)
+            if m.bic <= best.bic + MEASURED_MARGIN:
+                return m
+        laws = [f for f in self.forms if not any(t.flexible for t in f.terms)]
+        if laws and best not in laws:
+            law = min(laws, key=lambda f: f.bic)
+            if law.bic <= best.bic + FLEXIBLE_MARGIN:
+                return law  # a physical law extrapolates; a monotone curve only where the data ask for it
+        return best
+
+
+@dataclass
+class Choice:
+    """The verdict and what it rests on."""
+
+    verdict: str  # none | insufficient_data | unexplained | named
+    model: ModelFit | None
+    none_fit: ModelFit
+    families: dict[str, FamilyFit]
+    ranked: list[tuple[float, ModelFit]]
+    reasons: list[str] = field(default_factory=list)
+    caveats: list[str] = field(default_factory=list)
+    needs: list[str] = field(default_factory=list)
+    structure_z: float = float("nan")
+    trend_z: float = float("nan")
+    scores: dict[str, float] = field(default_factory=dict)
+    leaves_structure: bool = False  # named with the caveat that structure remains (a discrepancy is added)
+
+
+def evidence_z(fam: Family, signals: list[Signal]) -> float:
+    """Largest significance among the detected trace signals the family shows."""
+    zs = [s.significance for s in signals if s.feature in fam.evidence and s.detected
+          and (fam.evidence_sign == 0.0 or s.direction == fam.evidence_sign)]
+    return float(max(zs)) if zs else 0.0
+
+
+def score(fit: ModelFit, fams: dict[str, FamilyFit], ctx: ModelContext) -> float:
+    """BIC minus the explained trace evidence, with the rate prior and the per-effect penalty."""
+    s = fit.bic + PAIR_PENALTY * max(len(fit.terms) - 1, 0)
+    for name in set(fit.families):
+        ff = fams.get(name)
+        if ff is not None:
+            s -= min(ff.evidence_z, EVIDENCE_Z_CAP) ** 2
+        if name == "rate_dependence" and len(fit.terms) == 1 and ctx.lift_speed_z >= 5.0:
+            s -= RATE_PRIOR  # breaks a tie between rate and a gain-like effect; a second effect must earn its BIC
+    return s
+
+
+def structure_z(al: Aligned, pred: np.ndarray, df: float = 0.0, sigma_real: np.ndarray | None = None) -> float:
+    """Peak-force mismatch left after a correction, in sigma (the located summary and history tests, and the
+    pooled lack-of-fit test when the recording's scatter is given)."""
+    c = al.cycles.copy()
+    c["residual_n"] = c["peak_force_n"] - pred
+    sub = Aligned(sim=al.sim, real=al.real, curve=al.curve, cycles=c, sim_features=al.sim_features,
+                  excluded_setpoints_kpa=al.excluded_setpoints_kpa, repeat_std_n=al.repeat_std_n)
+    history = next(s for s in cycle_signals(al, c["residual_n"].to_numpy()) if s.feature == "peak_force_history")
+    lof = lack_of_fit_z(al, pred, df, sigma_real) if sigma_real is not None else 0.0
+    return max(summary_signal(sub).significance, history.significance, lof)
+
+
+def trend_z(al: Aligned, resid: np.ndarray, sigma: np.ndarray) -> float:
+    """Trend of the residuals with run order (wear): rank correlation and the within-setpoint run-order test."""
+    run = al.cycles["run_index"].to_numpy()
+    if np.ptp(resid / sigma) == 0:
+        return 0.0
+    rho, p = spearmanr(run, resid / sigma)
+    rank = 0.0 if not np.isfinite(p) else p_to_z(float(p) / 2.0) * (1.0 if np.isfinite(rho) else 0.0)
+    within = next(s for s in cycle_signals(al, resid) if s.feature == "peak_force_run_order").significance
+    return max(rank, within)
+
+
+def fit_families(ctx: ModelContext, y: np.ndarray, sigma: np.ndarray, signals: list[Signal]) -> dict[str, FamilyFit]:
+    """Every usable form of every family (and of the reference shapes)."""
+    available = {s.feature for s in signals}
+    out: dict[str, FamilyFit] = {}
+    for fam in (*CANDIDATES, *REFERENCES):
+        ff = FamilyFit(fam, evidence_z=evidence_z(fam, signals))
+        out[fam.name] = ff
+        why = fam.unusable_reason(ctx)
+        if why is None and fam.evidence_required and ctx.has_real_traces and ff.evidence_z == 0.0:
+            shown = [e for e in fam.evidence if e in available]
+            if shown:
+                why = f"its trace signature ({', '.join(shown)}) is absent from the recording"
+        if why is not None:
+            ff.excluded = why
+            continue
+        for term in fam.build(ctx):
+            try:
+                ff.forms.append(fit_model((term,), ctx, y, sigma))
+            except RuntimeError:
+                continue
+    return out
+
+
+def _signature_ok(ff: FamilyFit, fams: dict[str, FamilyFit], ctx: ModelContext) -> str | None:
+    """A shaped family (falling or rising with vacuum) must beat a uniform gain: else its shape is not there.
+    A jamming threshold must also leave (nearly) no grip at some gripping setpoint: below the threshold."""
+    if ff.family.name not in SHAPED or ff.best is None:
+        return None
+    if ff.family.name == "jamming_threshold":
+        grip = ctx.curve.force_n(ctx.pressure_kpa) - ctx.curve.no_grip_n
+        ok = ctx.gripping & (grip > 0)
+        ratio = (ff.best.prediction[ok] - ctx.curve.no_grip_n) / grip[ok]
+        if ratio.size and float(ratio.min()) > UNJAMMED_RATIO:
+            return (f"no gripping setpoint is below the threshold (the fitted grip keeps at least "
+                    f"{float(ratio.min()):.0%} of the simulation's everywhere)")
+    gain = fams["uniform_gain"].best
+    if gain is not None and ff.best.bic > gain.bic - SIGNATURE_MARGIN:
+        return (f"a uniform gain fits as well (BIC {gain.bic - ff.best.bic:+.1f}): the grip does not "
+                f"{'fall' if ff.family.name == 'membrane_stretch' else 'rise'} with vacuum as this effect requires")
+    return None
+
+
+def _pair_fit(a: FamilyFit, b: FamilyFit, ctx: ModelContext, y: np.ndarray, sigma: np.ndarray) -> ModelFit | None:
+    fa, fb = a.best, b.best
+    if fa is None or fb is None:
+        return None
+    terms = (*fa.terms, *fb.terms)
+    # b either as fitted alone, or from its own first start (alone it absorbed what a explains)
+    starts = [np.concatenate([fa.theta, fb.theta]), np.concatenate([fa.theta, *(t.starts[0] for t in fb.terms)])]
+    try:
+        return fit_model(terms, ctx, y, sigma, starts=starts)
+    except RuntimeError:
+        return None
+
+
+def cancels(pair: ModelFit, fams: dict[str, FamilyFit], ctx: ModelContext, sigma: np.ndarray) -> bool:
+    """Two force-fitted effects that mostly cancel each other (either one alone, at its parameters in the pair,
+    changes the force far more than the pair does) describe a shape neither has, not two effects: such a pair
+    is not an explanation. An effect backed by its own trace evidence is not fitted freely and is exempt."""
+    if len(pair.terms) != 2 or any(fams[f].evidence_z > 0 for f in pair.families):
+        return False
+    base = predict((), np.zeros(0), ctx)
+    total = float(np.linalg.norm((pair.prediction - base) / sigma))
+    k = 0
+    for t in pair.terms:
+        alone = float(np.linalg.norm((predict((t,), pair.theta[k : k + t.size], ctx) - base) / sigma))
+        if alone > CANCEL_RATIO * total:
+            return True
+        k += t.size
+    return False
+
+
+def _pairs(ranked: list[FamilyFit], ctx: ModelContext, y: np.ndarray, sigma: np.ndarray) -> list[ModelFit]:
+    """Forward from the best single (every other family added to it), and every pair of the next best ones."""
+    if not ranked:
+        return []
+    combos = [(ranked[0], other) for other in ranked[1:]]
+    combos += list(itertools.combinations(ranked[1:POOL], 2))
+    fits = (_pair_fit(a, b, ctx, y, sigma) for a, b in combos)
+    return [f for f in fits if f is not None]
+
+
+def thin_data(al: Aligned, ctx: ModelContext) -> list[str]:
+    """What the data lack for the tests to decide (empty when they can)."""
+    needs = []
+    c = al.cycles
+    grip = c[c["setpoint_kpa"] > 0.5]
+    reps = grip.groupby("setpoint_kpa")["peak_force_n"].count()
+    if reps.empty or int(reps.min()) < 3:
+        got = int(reps.min()) if not reps.empty else 0
+        needs.append(f"at least 3 repeats per gripping setpoint in the recording (has {got})")
+    seeds = al.curve.count[al.curve.setpoints_kpa > 0.5]
+    if seeds.size == 0 or int(seeds.min()) < 2:
+        needs.append(f"at least 2 simulation seeds per setpoint (has {int(seeds.min()) if seeds.size else 0})")
+    if reps.size < 2:
+        needs.append(f"at least 2 gripping setpoints in common (has {reps.size})")
+    r = ctx.lift_speed_ratio
+    if np.isfinite(r) and (r > 10.0 or r < 0.1):
+        needs.append(f"lift speeds within a factor 10 of each other (recording / simulation = {r:.3g}): a force "
+                     "that depends on the speed cannot be compared across that gap")
+    return needs
+
+
+def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray, sigma: np.ndarray,
+           sigma_real: np.ndarray) -> Choice:
+    """The verdict: none, insufficient_data, unexplained or a named model of one or two effects."""
+    none_fit = fit_model((), ctx, y, sigma)
+    fams = fit_families(ctx, y, sigma, signals)
+    for ff in fams.values():
+        why = _signature_ok(ff, fams, ctx)
+        if why is not None:
+            ff.excluded = why
+    detected = [s for s in signals if s.detected]
+    if not any(s.force_level for s in detected):
+        # without a peak-force mismatch, only an effect whose own trace signature is detected can be named
+        for ff in fams.values():
+            if ff.excluded is None and ff.evidence_z == 0.0 and ff.family.vocabulary:
+                ff.excluded = "no peak-force mismatch is detected and its trace signature is not either"
+    ranked_singles = sorted(
+        ((score(ff.best, fams, ctx), ff) for ff in fams.values()
+         if ff.family.vocabulary and ff.excluded is None and ff.best is not None),
+        key=lambda t: t[0],
+    )
+    choice = Choice("none", None, none_fit, fams, [])
+    base = none_fit.bic
+    if not detected:
+        needs = thin_data(al, ctx)
+        if needs:
+            choice.verdict = "insufficient_data"
+            choice.needs = needs
+            choice.reasons.append("no signal exceeds its threshold, but the data cannot support that verdict: needs "
+                                  + "; ".join(needs))
+        else:
+            choice.reasons.append(
+                f"no signal exceeds its threshold (peak force {signals[0].significance:.1f} sigma against the "
+                "recording's repeat scatter; trace features within scatter)")
+        choice.ranked = [(s, ff.best) for s, ff in ranked_singles if ff.best is not None]
+        return choice
+    singles = [ff for _, ff in ranked_singles]
+    pairs = [m for m in _pairs(singles, ctx, y, sigma) if not cancels(m, fams, ctx, sigma)]
+    models = [ff.best for ff in singles if ff.best is not None] + pairs
+    ranked = sorted(((score(m, fams, ctx), m) for m in models), key=lambda t: t[0])
+    choice.ranked = ranked
+    choice.scores = {m.label: s for s, m in ranked}
+    if not ranked:
+        choice.verdict = "unexplained"
+        choice.reasons.append("no candidate can be fitted to these data")
+        return choice
+    best_score, best = ranked[0]
+    gain = base - best_score
+    choice.model = best
+    ok = True
+    if gain < BIC_MIN_GAIN:
+        ok = False
+        choice.reasons.append(f"best model {best.label} improves the score by only {gain:.1f} (< {BIC_MIN_GAIN:g})")
+    refs = [fams[r.name].best for r in REFERENCES if fams[r.name].best is not None]
+    ref_best = min(refs, key=lambda f: f.bic) if refs else None
+    if ok and ref_best is not None and ref_best.bic + BIC_AMBIGUOUS < best_score:
+        ok = False
+        choice.reasons.append(f"a {ref_best.families[0].replace('_', ' ')} (not an effect of the list) fits better "
+                              f"than {best.label} (BIC {ref_best.bic:.1f} vs score {best_score:.1f})")
+    elif ok and ref_best is not None and ref_best.bic - BIC_AMBIGUOUS < best_score:
+        choice.caveats.append(f"on these data {best.label} is indistinguishable from a "
+                              f"{ref_best.families[0].replace('_', ' ')} (BIC {ref_best.bic:.1f} vs score "
+                              f"{best_score:.1f}): the physics named is the list's reading of that shape")
+    groups = [al.cycles["setpoint_kpa"].to_numpy(), al.cycles["repeat"].to_numpy() % 3]
+    cross_validate(none_fit, ctx, y, sigma, groups)
+    if any(fams[f].family.observable == "peak_force_n" for f in best.families):
+        cross_validate(best, ctx, y, sigma, groups)
+        backed = any(fams[f].evidence_z > 0 for f in best.families)
+        if best.cv_score >= none_fit.cv_score * (1.05 if backed else 1.0):
+            ok = False
+            choice.reasons.append(f"{best.label} does not predict held-out setpoints/repeats better than the "
+                                  "simulation")
+    choice.structure_z = structure_z(al, best.prediction, best.df, sigma_real)
+    serial = abs(serial_z(al.cycles, y - best.prediction))
+    if ok and serial >= SERIAL_Z:
+        ok = False
+        choice.reasons.append(f"after {best.label} consecutive cycles still deviate together ({serial:.1f} sigma, "
+                              "lag 1 in run order): a disturbance that changes from cycle to cycle, not in the list")
+    choice.trend_z = trend_z(al, y - best.prediction, sigma)
+    structured = choice.structure_z >= STRUCTURE_Z or choice.trend_z >= TREND_Z
+    if ok and len(ranked) > 1:
+        for s2, m2 in ranked[1:]:
+            if s2 - best_score >= BIC_AMBIGUOUS:
+                break
+            if not (set(m2.families) <= set(best.families) or set(best.families) <= set(m2.families)):
+                ok = False
+                choice.reasons.append(f"data cannot tell {best.label} from {m2.label} (delta score "
+                                      f"{s2 - best_score:.1f})")
+                break
+    if ok and structured:
+        excess = none_fit.chi2 - y.size
+        share = (none_fit.chi2 - best.chi2) / excess if excess > 0 else 0.0
+        where = f"{choice.structure_z:.1f} sigma in the peak force, {choice.trend_z:.1f} sigma with run order"
+        if share >= EXPLAINED_SHARE and choice.structure_z < CAVEAT_Z:
+            choice.caveats.append(f"{best.label} explains {share:.0%} of the mismatch but leaves structure ({where})")
+            choice.leaves_structure = True
+        else:
+            ok = False
+            choice.reasons.append(f"{best.label} explains only {share:.0%} of the mismatch and leaves structure "
+                                  f"({where})")
+    thin = thin_data(al, ctx)
+    if ok and thin:
+        choice.caveats.append("thin data: needs " + "; ".join(thin))
+    if ok:
+        choice.verdict = "named"
+        choice.reasons.append(
+            f"{best.label} improves the score by {gain:.1f} over the simulation as is (BIC {base:.1f} -> "
+            f"{best.bic:.1f}, {best.df:.1f} effective parameters), CV RMSE {best.cv_rmse_n:.3g} N vs "
+            f"{none_fit.cv_rmse_n:.3g} N")
+    elif thin:
+        choice.verdict = "insufficient_data"
+        choice.needs = thin
+        choice.reasons.append("a mismatch is detected but the data cannot support a diagnosis: needs "
+                              + "; ".join(thin))
+    else:
+        choice.verdict = "unexplained"
+    return choice

@@ -1,0 +1,234 @@
+"""reconcile's families on shapes its classic laws do not have, two effects at once, summaries, thin data and
+out-of-vocabulary physics (campaigns built from holding-force laws here, not by jamrig.sim)."""
+
+import numpy as np
+import pytest
+from campaigns import (
+    SPS,
+    linear_law,
+    peaks,
+    plan,
+    previous_gripping,
+    saturating_law,
+    summary_frame,
+    traces,
+)
+
+from jamrig_analysis.io import from_frames
+from jamrig_analysis.reconcile import reconcile_data
+from jamrig_analysis.reconcile.align import align
+from jamrig_analysis.reconcile.candidates import candidate
+from jamrig_analysis.reconcile.fit import fit_model
+from jamrig_analysis.reconcile.locate import locate
+from jamrig_analysis.reconcile.measure import build_context
+
+
+def _sim(law, rng, with_traces=False, seeds=5):
+    d = peaks(plan(SPS, seeds, rng, "as_written"), law, rng, scatter_rel=0.08)
+    return from_frames("sim", traces=traces(d, rng)) if with_traces else from_frames("sim", summary=summary_frame(d))
+
+
+def _real(law, rng, modify=None, repeats=9, with_traces=False, **kw):
+    d = peaks(plan(SPS, repeats, rng), law, rng, modify=modify)
+    return from_frames("real", traces=traces(d, rng, **kw)) if with_traces else from_frames(
+        "real", summary=summary_frame(d))
+
+
+def _sp(c):
+    return c["setpoint_kpa"].to_numpy()
+
+
+def stretch_rational(c, g):
+    return g / (1 + (np.maximum(_sp(c) - 30, 0) / 12) ** 2)
+
+
+def suction_with_onset(c, g):
+    p = _sp(c)
+    return g + 1e-3 * p * 300 * np.clip((p - 25) / 20, 0, 1)
+
+
+def threshold_with_residual_friction(c, g):
+    p = _sp(c)
+    return np.where(p < 30, np.where(p > 0.5, 0.12, 0), g)
+
+
+def history_memory(c, g):
+    p = _sp(c)
+    return g * (1 + 0.012 * (previous_gripping(p) - p))
+
+
+def mid_band(c, g):
+    return g * (1 + 0.6 * np.exp(-(((_sp(c) - 35) / 8) ** 2)))
+
+
+@pytest.mark.parametrize(
+    ("modify", "family", "param", "truth", "tol"),
+    [
+        (stretch_rational, "membrane_stretch", "onset_kpa", 30.0, 8.0),
+        (suction_with_onset, "seal_suction", "onset_kpa", 25.0, 10.0),
+        (threshold_with_residual_friction, "jamming_threshold", "threshold_kpa", 25.0, 6.0),
+    ],
+)
+def test_a_family_names_a_shape_its_classic_law_does_not_have(tmp_path, modify, family, param, truth, tol):
+    rng = np.random.default_rng(5)
+    sim = _sim(linear_law, rng)
+    rep = reconcile_data(sim, _real(linear_law, rng, modify), tmp_path)
+    assert rep.doc["verdict"] == family, rep.doc["effect"]["reasons"]
+    assert [e["name"] for e in rep.doc["effects"]] == [family]
+    assert abs(rep.doc["effect"]["parameters"][param]["value"] - truth) <= tol
+    assert rep.doc["fit"]["after"]["rmse_n"] < rep.doc["fit"]["before"]["rmse_n"]
+
+
+def test_residual_friction_below_a_threshold_is_reported(tmp_path):
+    rng = np.random.default_rng(5)
+    rep = reconcile_data(_sim(linear_law, rng), _real(linear_law, rng, threshold_with_residual_friction), tmp_path)
+    assert abs(rep.doc["effect"]["parameters"]["residual_n"]["value"] - 0.12) < 0.05
+
+
+def test_two_effects_at_once_are_both_named_strongest_first(tmp_path):
+    rng = np.random.default_rng(5)
+    rep = reconcile_data(
+        _sim(linear_law, rng), _real(linear_law, rng, lambda c, g: history_memory(c, stretch_rational(c, g))),
+        tmp_path)
+    effects = rep.doc["effects"]
+    assert [e["name"] for e in effects] == ["membrane_stretch", "packing_history"]
+    assert effects[0]["share"] >= effects[1]["share"] > 0 and abs(sum(e["share"] for e in effects) - 1) < 1e-9
+    assert rep.doc["effect"]["name"] == "membrane_stretch"  # the primary stays in `effect`
+    gain = effects[1]["parameters"]["gain_per_kpa"]
+    assert abs(gain["value"] - 0.012) < 4 * gain["stderr"] + 0.003
+    assert "Second effect: `packing_history`" in (tmp_path / "report.md").read_text()
+
+
+def test_out_of_vocabulary_shape_is_unexplained_and_described_with_a_labelled_correction(tmp_path):
+    rng = np.random.default_rng(5)
+    rep = reconcile_data(_sim(linear_law, rng), _real(linear_law, rng, mid_band), tmp_path)
+    doc = rep.doc
+    assert doc["verdict"] == "unexplained" and doc["effects"] == []
+    d = doc["discrepancy"]
+    assert d["sign"] == "excess" and d["pressure_kpa"][0] >= 20 and d["pressure_kpa"][1] <= 50
+    assert "monotone" not in d["shape"] or "non" in d["shape"] or "bump" in d["shape"]
+    assert doc["fit"]["after_kind"] == "discrepancy" and "non-parametric" in doc["fit"]["discrepancy"]["label"]
+    assert doc["fit"]["after"]["rmse_n"] < 0.8 * doc["fit"]["before"]["rmse_n"]
+
+
+def test_summaries_only_fit_a_trace_measured_effect_to_the_force(tmp_path):
+    # a gauge offset on a curved simulated law, no traces on either side: the offset is fitted to the force; where
+    # a jamming threshold fits almost as well the answer is `unexplained` with both named, never the wrong one
+
+    def offset(c, g):
+        p = _sp(c)
+        return saturating_law(np.where(p > 0.5, np.maximum(p - 5.0, 0.0), 0.0))
+
+    verdicts = []
+    for seed in range(8):
+        rng = np.random.default_rng(seed)
+        rep = reconcile_data(_sim(saturating_law, rng), _real(saturating_law, rng, offset), tmp_path / str(seed))
+        verdicts.append(rep.doc["verdict"])
+        if rep.doc["verdict"] == "pressure_offset":
+            e = rep.doc["effects"][0]
+            assert e["form"] == "constant" and abs(e["parameters"]["offset_kpa"]["value"] - 5.0) < 1.5
+        else:
+            assert rep.doc["verdict"] == "unexplained"
+            assert "pressure_offset" in {a["name"] for a in rep.doc["effect"]["alternatives"]}
+    assert verdicts.count("pressure_offset") >= 5, verdicts
+    traces_note = next(o for o in rep.doc["observables"] if o["observable"] == "traces")["note"]
+    assert "frame_compliance" in traces_note  # what the summaries could not test is said
+
+
+def test_thin_data_answers_insufficient_data_never_none(tmp_path):
+    rng = np.random.default_rng(5)
+    sim = _sim(linear_law, rng, seeds=3)
+    quiet = reconcile_data(sim, _real(linear_law, rng, repeats=2), tmp_path / "quiet")
+    assert quiet.doc["verdict"] == "insufficient_data"
+    assert any("3 repeats" in n for n in quiet.doc["effect"]["needs"])
+    loud = reconcile_data(sim, _real(linear_law, rng, lambda c, g: g + 8.3 * (_sp(c) == 40), repeats=2),
+                          tmp_path / "loud")
+    assert loud.doc["verdict"] == "insufficient_data"
+
+
+def test_saturation_named_from_peaks_piling_up_at_the_limit(tmp_path):
+    rng = np.random.default_rng(8)
+    sim = _sim(linear_law, rng, with_traces=True)
+    rep = reconcile_data(sim, _real(linear_law, rng, with_traces=True, clip_n=15.0), tmp_path)
+    assert rep.doc["verdict"] == "load_cell_saturation", rep.doc["effect"]["reasons"]
+    assert abs(rep.doc["effect"]["parameters"]["limit_n"]["value"] - 15.0) < 0.05
+    ties = next(s for s in rep.doc["mismatch"]["all_signals"] if s["feature"] == "saturated_peaks")
+    assert ties["detected"]
+
+
+def test_vacuum_overshoot_named_from_the_phase5_trace(tmp_path):
+    rng = np.random.default_rng(8)
+    sim = _sim(linear_law, rng, with_traces=True)
+    d = peaks(plan(SPS, 9, rng), linear_law, rng)
+    over = 0.25 * d["setpoint_kpa"].to_numpy()
+    d = d.assign(peak_force_n=d["peak_force_n"] * (1 + 0.02 * over))
+    rep = reconcile_data(sim, from_frames("real", traces=traces(d, rng, overshoot_kpa=over)), tmp_path)
+    assert rep.doc["verdict"] == "vacuum_overshoot", rep.doc["effect"]["reasons"]
+    assert abs(rep.doc["effect"]["parameters"]["gain_per_kpa"]["value"] - 0.02) < 0.008
+
+
+def test_offset_hidden_at_vent_is_still_found_as_an_offset(tmp_path):
+    # the gauge reads 0 when vented (zeroed there) but 5 kPa high under vacuum: no vented signature; on a linear
+    # law a threshold can fit nearly as well, and then the answer names both as possible, never the wrong one
+
+    def offset(c, g):
+        return linear_law(np.where(_sp(c) > 0.5, np.maximum(_sp(c) - 5, 0), 0))
+
+    verdicts = []
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        sim = _sim(linear_law, rng, with_traces=True)
+        rep = reconcile_data(sim, _real(linear_law, rng, offset, with_traces=True), tmp_path / str(seed))
+        verdicts.append(rep.doc["verdict"])
+        if rep.doc["verdict"] == "pressure_offset":
+            assert abs(rep.doc["effect"]["parameters"]["offset_kpa"]["value"] - 5.0) < 1.0
+        else:
+            assert rep.doc["verdict"] == "unexplained" and "pressure_offset" in rep.doc["effect"]["reasons"][-1]
+    assert verdicts.count("pressure_offset") >= 4, verdicts
+
+
+def test_a_faster_real_lift_decides_rate_dependence_over_an_equal_force_fit(tmp_path):
+    rng = np.random.default_rng(8)
+    sim = _sim(linear_law, rng, with_traces=True)
+    d = peaks(plan(SPS, 9, rng), linear_law, rng)
+    real = from_frames("real", traces=traces(d.assign(peak_force_n=d["peak_force_n"] * 3**0.2), rng,
+                                              lift_speed_mm_s=3.0))
+    rep = reconcile_data(sim, real, tmp_path)
+    assert rep.doc["verdict"] == "rate_dependence", rep.doc["effect"]["reasons"]
+    speed = next(o for o in rep.doc["observables"] if o["observable"] == "lift_speed_mm_s")
+    assert speed["used"] and abs(speed["ratio"] - 3.0) < 0.1
+    # the same speeds without a force change: nothing to explain
+    quiet = reconcile_data(sim, from_frames("real", traces=traces(d, rng, lift_speed_mm_s=3.0)), tmp_path / "q")
+    assert quiet.doc["verdict"] == "none"
+
+
+def test_alternating_cycles_are_not_given_a_name(tmp_path):
+    # two bags used in turn: every second cycle holds 40 % less; no effect of the list makes that
+    rng = np.random.default_rng(9)
+
+    def two_bags(c, g):
+        return g * np.where(c["run_index"].to_numpy() % 2 == 0, 0.6, 1.0)
+
+    rep = reconcile_data(_sim(linear_law, rng), _real(linear_law, rng, two_bags), tmp_path)
+    assert rep.doc["effects"] == [] and rep.doc["verdict"] == "unexplained", rep.doc["effect"]["reasons"]
+    serial = next(s for s in rep.doc["mismatch"]["all_signals"] if s["feature"] == "peak_force_serial")
+    assert serial["detected"]
+
+
+def test_effective_degrees_of_freedom_count_what_the_data_resolve():
+    rng = np.random.default_rng(5)
+    sim = _sim(linear_law, rng)
+
+    def forms(real):
+        al = align(sim, real)
+        ctx = build_context(al, locate(al))
+        y = al.cycles["peak_force_n"].to_numpy()
+        sigma = 0.3 + 0.1 * y
+        return ctx, {t.form: fit_model((t,), ctx, y, sigma) for t in candidate("membrane_stretch").build(ctx)}
+
+    _, flat = forms(_real(linear_law, rng))
+    assert flat["monotone"].df < 1.0  # no loss in the data: the curve stays at 1, its parameters at the bound
+    ctx, shaped = forms(_real(linear_law, rng, stretch_rational))
+    assert abs(shaped["exponential"].df - 2.0) < 0.05  # two interior parameters
+    assert 2.0 <= shaped["monotone"].df <= ctx.vacuum_knots.size - 1  # the level sets the data resolve
+    assert shaped["monotone"].chi2 < shaped["exponential"].chi2  # a flexible member fits at least as close
