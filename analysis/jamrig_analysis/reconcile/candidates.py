@@ -61,6 +61,8 @@ class Family:
     mechanical: bool = True
     vocabulary: bool = True
     evidence_sign: float = 0.0  # +1 / -1: the evidence must differ in this direction (recording minus reference)
+    requires_signal: tuple[str, ...] = ()  # cycle-level signals (locate.CYCLE_FEATURES), one of which must be detected
+    measured_when_seen: bool = False  # its trace evidence detected: only the forms measured on the traces are fitted
 
     def unusable_reason(self, ctx: ModelContext) -> str | None:
         """Why no form of this family can be fitted to these data (None: usable)."""
@@ -545,6 +547,7 @@ CANDIDATES: tuple[Family, ...] = (
         evidence=("pressure_drop_kpa",),
         evidence_required=True,
         evidence_sign=1.0,
+        measured_when_seen=True,
     ),
     Family(
         "pressure_offset",
@@ -554,6 +557,7 @@ CANDIDATES: tuple[Family, ...] = (
         (Param("offset_kpa", "kPa", "gauge reading minus true vacuum"),),
         _offset_terms,
         evidence=("vented_pressure_kpa",),
+        measured_when_seen=True,
     ),
     Family(
         "frame_compliance",
@@ -589,6 +593,7 @@ CANDIDATES: tuple[Family, ...] = (
          Param("memory_decay", "1", "weight of each earlier cycle relative to the next (memory form)"),
          Param("step_fraction", "1", "relative change of the first cycle after a change (step form)")),
         _history_terms,
+        requires_signal=("peak_force_history", "peak_force_serial"),
     ),
     Family(
         "load_cell_drift",
@@ -600,6 +605,7 @@ CANDIDATES: tuple[Family, ...] = (
         _drift_terms,
         evidence=("pre_force_slope_n_per_s", "post_release_force_n"),
         evidence_required=True,
+        measured_when_seen=True,
         mechanical=False,
     ),
     Family(
@@ -647,6 +653,7 @@ CANDIDATES: tuple[Family, ...] = (
          Param("loss_per_grip", "1", "fraction lost per grip (linear form)"),
          Param("decay_grips", "grips", "e-folding number of grips (exponential form)")),
         _wear_terms,
+        requires_signal=("peak_force_run_order",),
     ),
 )
 

@@ -22,7 +22,7 @@ from jamrig_analysis.reconcile.candidates import candidate
 from jamrig_analysis.reconcile.context import ModelContext
 from jamrig_analysis.reconcile.discrepancy import describe
 from jamrig_analysis.reconcile.fit import ModelFit, predict
-from jamrig_analysis.reconcile.gp import GPDiscrepancy, fit_gp, noise_covariance
+from jamrig_analysis.reconcile.gp import GPDiscrepancy, fit_gp, noise_covariance, smooth_discrepancy
 from jamrig_analysis.reconcile.locate import Signal
 from jamrig_analysis.reconcile.measure import build_context
 from jamrig_analysis.reconcile.select import Choice, choose, score
@@ -133,11 +133,13 @@ def discrepancy_of(al: Aligned, base_pred: np.ndarray, against_sim: bool) -> GPD
     return fit_gp(sp, y - base_pred, cov)
 
 
-def with_discrepancy(al: Aligned, base: AfterFit | None, gp: GPDiscrepancy, base_pred: np.ndarray,
-                     kind: str) -> AfterFit:
-    """Add a GP discrepancy over vacuum to base_pred (labelled non-parametric)."""
+def with_discrepancy(al: Aligned, base: AfterFit | None, base_pred: np.ndarray, kind: str) -> AfterFit:
+    """Add the GP discrepancy over vacuum of the residuals from base_pred (gp.smooth_discrepancy; labelled
+    non-parametric in the report)."""
     y = al.cycles["peak_force_n"].to_numpy(dtype=np.float64)
+    sp = al.cycles["setpoint_kpa"].to_numpy(dtype=np.float64)
     sig = cycle_sigma(al, with_sim=False)
+    gp = smooth_discrepancy(sp, y - base_pred)
     p = base_pred + gp.prediction
     chi2 = float(np.sum(((p - y) / sig) ** 2))
     df = (base.df if base is not None else 0.0) + gp.df
@@ -213,12 +215,12 @@ def diagnose(al: Aligned, signals: list[Signal]) -> Diagnosis:
             choice.caveats.append(f"a smooth discrepancy over vacuum remains after the named effects "
                                   f"({gp.z:.1f} sigma, likelihood ratio of a GP): added to the corrected curve")
         if choice.leaves_structure or gp.z >= RESIDUAL_GP_Z:
-            dg.after = with_discrepancy(al, dg.after, gp, dg.after.prediction, "joint+discrepancy")
+            dg.after = with_discrepancy(al, dg.after, dg.after.prediction, "joint+discrepancy")
         dg.residual_discrepancy_z = gp.z
     detected = any(s.detected for s in signals)
     if choice.verdict == "unexplained" or (choice.verdict == "insufficient_data" and detected):
         base = choice.none_fit.prediction
-        dg.after = with_discrepancy(al, None, discrepancy_of(al, base, against_sim=True), base, "discrepancy")
+        dg.after = with_discrepancy(al, None, base, "discrepancy")
         fits = {k: ff.best.bic for k, ff in choice.families.items() if ff.best is not None}
         fits["none"] = choice.none_fit.bic
         explained = {f for ff in choice.families.values() if ff.excluded is None for f in ff.family.evidence}

@@ -6,12 +6,14 @@ and e ~ N(0, K0) with K0 the noise the residuals already have: the recording's p
 cycle at a setpoint, so a few seeds' error is not taken for a discrepancy). c and l maximise the marginal
 likelihood; the likelihood ratio against c = 0 is a test of a smooth discrepancy (chi-square, 2 dof), and the
 fitted GP's size in a BIC is the trace of its smoother matrix. scikit-learn's GaussianProcessRegressor has no
-full known-noise covariance, so the few lines are written here (numpy, scipy).
+full known-noise covariance, so the test's few lines are written here (numpy, scipy); the correction added to a
+curve is scikit-learn's own GP (smooth_discrepancy).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy import linalg
@@ -108,3 +110,41 @@ def noise_covariance(al: Aligned, sigma_real: np.ndarray, with_sim: bool) -> np.
 
 
 
+
+
+@dataclass
+class SmoothDiscrepancy:
+    """The Kennedy-O'Hagan correction as published: scikit-learn's GP (constant x RBF + white noise, maximum
+    marginal likelihood) of the residuals over vacuum. The predictor reconcile adds to a curve it cannot explain
+    with physics (and the reference its physics is measured against)."""
+
+    model: Any
+    prediction: np.ndarray
+    df: float
+
+    def __call__(self, pressure_kpa: np.ndarray) -> np.ndarray:
+        """Discrepancy at other vacuums; it reverts to 0 far from the data."""
+        return self.model.predict(np.asarray(pressure_kpa, dtype=np.float64)[:, None])
+
+
+def smooth_discrepancy(pressure_kpa: np.ndarray, residual_n: np.ndarray) -> SmoothDiscrepancy:
+    """Fit the scikit-learn GP discrepancy (constant x RBF(3-300 kPa) + white noise) to the residuals."""
+    import warnings
+
+    from sklearn.exceptions import ConvergenceWarning
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
+
+    x = np.asarray(pressure_kpa, dtype=np.float64)[:, None]
+    r = np.asarray(residual_n, dtype=np.float64)
+    var = max(float(np.var(r)), 1e-8)
+    kernel = ConstantKernel(var, (1e-6 * var, 1e3 * var)) * RBF(20.0, LENGTH_KPA) + WhiteKernel(
+        0.5 * var, (1e-6 * var, 1e3 * var))
+    gp = GaussianProcessRegressor(kernel=kernel, n_restarts_optimizer=1, random_state=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        gp.fit(x, r)
+    k = gp.kernel_
+    signal = k.k1(x)
+    smoother = signal @ np.linalg.solve(signal + float(k.k2.noise_level) * np.eye(x.shape[0]), np.eye(x.shape[0]))
+    return SmoothDiscrepancy(gp, gp.predict(x), float(np.trace(smoother)))

@@ -151,8 +151,8 @@ def _fit(dg: Diagnosis) -> dict[str, Any]:
     }
     if a.kind != "joint":
         out["discrepancy"] = {
-            "model": "Gaussian process over vacuum (constant x RBF) with the residuals' own noise, fitted by maximum "
-            "marginal likelihood",
+            "model": "Gaussian process over vacuum (constant x RBF + white noise, scikit-learn), fitted to the "
+            "residuals by maximum marginal likelihood",
             "effective_df": float(a.discrepancy_df),
             "label": "non-parametric: describes the mismatch, names no physics",
         }
@@ -240,7 +240,7 @@ def build_doc(al: Aligned, signals: list[Signal], dg: Diagnosis) -> dict[str, An
             name: {
                 "vocabulary": ff.family.vocabulary,
                 "observable": ff.family.observable,
-                "excluded": ff.excluded,
+                "excluded": ff.excluded or ff.signature_failed,
                 "evidence_sigma": float(ff.evidence_z),
                 "best_form": ff.best.forms[0] if ff.best is not None else None,
                 "bic": float(ff.best.bic) if ff.best is not None else None,

@@ -21,7 +21,15 @@ from jamrig_analysis.reconcile.align import Aligned
 from jamrig_analysis.reconcile.candidates import CANDIDATES, REFERENCES, Family
 from jamrig_analysis.reconcile.context import ModelContext
 from jamrig_analysis.reconcile.fit import ModelFit, cross_validate, fit_model, predict
-from jamrig_analysis.reconcile.locate import Signal, cycle_signals, lack_of_fit_z, p_to_z, serial_z, summary_signal
+from jamrig_analysis.reconcile.locate import (
+    TRACE_ALPHA_Z,
+    Signal,
+    cycle_signals,
+    lack_of_fit_z,
+    p_to_z,
+    serial_z,
+    summary_signal,
+)
 
 BIC_MIN_GAIN = 10.0
 BIC_AMBIGUOUS = 2.0
@@ -50,6 +58,7 @@ class FamilyFit:
     forms: list[ModelFit] = field(default_factory=list)
     evidence_z: float = 0.0
     excluded: str | None = None
+    signature_failed: str | None = None  # alone, its shape is not there (e.g. a uniform gain fits as well)
 
     @property
     def best(self) -> ModelFit | None:
@@ -90,10 +99,18 @@ class Choice:
 
 
 def evidence_z(fam: Family, signals: list[Signal]) -> float:
-    """Largest significance among the detected trace signals the family shows."""
-    zs = [s.significance for s in signals if s.feature in fam.evidence and s.detected
-          and (fam.evidence_sign == 0.0 or s.direction == fam.evidence_sign)]
-    return float(max(zs)) if zs else 0.0
+    """Significance of the trace signals the family shows (in its direction): the largest detected one, or, where
+    the family shows in several features measured in different phases (drift: the pre-contact slope and the force
+    after the release), their Stouffer combination when that reaches the detection level; 0 when neither does."""
+    shown = [s for s in signals if s.feature in fam.evidence
+             and (fam.evidence_sign == 0.0 or s.direction == fam.evidence_sign)]
+    zs = [s.significance for s in shown if s.detected]
+    best = float(max(zs)) if zs else 0.0
+    if len(shown) > 1:
+        combined = float(abs(sum(s.significance * s.direction for s in shown)) / np.sqrt(len(shown)))
+        if combined >= TRACE_ALPHA_Z:
+            best = max(best, combined)
+    return best
 
 
 def score(fit: ModelFit, fams: dict[str, FamilyFit], ctx: ModelContext) -> float:
@@ -139,6 +156,9 @@ def fit_families(ctx: ModelContext, y: np.ndarray, sigma: np.ndarray, signals: l
         ff = FamilyFit(fam, evidence_z=evidence_z(fam, signals))
         out[fam.name] = ff
         why = fam.unusable_reason(ctx)
+        if why is None and fam.requires_signal and not any(
+                s.detected for s in signals if s.feature in fam.requires_signal):
+            why = f"its cycle-level signature ({' or '.join(fam.requires_signal)}) is not detected"
         if why is None and fam.evidence_required and ctx.has_real_traces and ff.evidence_z == 0.0:
             shown = [e for e in fam.evidence if e in available]
             if shown:
@@ -146,7 +166,10 @@ def fit_families(ctx: ModelContext, y: np.ndarray, sigma: np.ndarray, signals: l
         if why is not None:
             ff.excluded = why
             continue
-        for term in fam.build(ctx):
+        terms = fam.build(ctx)
+        if fam.measured_when_seen and ff.evidence_z > 0 and any(t.measured for t in terms):
+            terms = [t for t in terms if t.measured]  # the traces measure it: no form fitted to the force instead
+        for term in terms:
             try:
                 ff.forms.append(fit_model((term,), ctx, y, sigma))
             except RuntimeError:
@@ -203,14 +226,39 @@ def cancels(pair: ModelFit, fams: dict[str, FamilyFit], ctx: ModelContext, sigma
     return False
 
 
-def _pairs(ranked: list[FamilyFit], ctx: ModelContext, y: np.ndarray, sigma: np.ndarray) -> list[ModelFit]:
-    """Forward from the best single (every other family added to it), and every pair of the next best ones."""
+def _pairs(ranked: list[FamilyFit], second_only: list[FamilyFit], fams: dict[str, FamilyFit], ctx: ModelContext,
+           y: np.ndarray, sigma: np.ndarray) -> list[ModelFit]:
+    """Forward from the best single and from each evidence-backed family (every other family added to it), and
+    every pair of the next best ones.
+
+    A shaped family whose shape a uniform gain mimics on its own (second_only) is tried beside the best single
+    too, and kept only if the pair beats the same pair with a uniform gain in its place (its signature in the
+    company of the other effect)."""
     if not ranked:
         return []
-    combos = [(ranked[0], other) for other in ranked[1:]]
-    combos += list(itertools.combinations(ranked[1:POOL], 2))
-    fits = (_pair_fit(a, b, ctx, y, sigma) for a, b in combos)
-    return [f for f in fits if f is not None]
+    # forward from the best single and from every family its own trace evidence backs
+    bases = [ranked[0], *(ff for ff in ranked[1:] if ff.evidence_z > 0)]
+    seen: set[frozenset[str]] = set()
+    combos = []
+    for base in bases:
+        for other in ranked:
+            key = frozenset((base.family.name, other.family.name))
+            if other is not base and key not in seen:
+                seen.add(key)
+                combos.append((base, other))
+    for a, b in itertools.combinations(ranked[1:POOL], 2):
+        key = frozenset((a.family.name, b.family.name))
+        if key not in seen:
+            seen.add(key)
+            combos.append((a, b))
+    out = [f for f in (_pair_fit(a, b, ctx, y, sigma) for a, b in combos) if f is not None]
+    gain = fams["uniform_gain"]
+    for shaped in second_only:
+        pair = _pair_fit(ranked[0], shaped, ctx, y, sigma)
+        stand_in = _pair_fit(ranked[0], gain, ctx, y, sigma)
+        if pair is not None and (stand_in is None or pair.bic + SIGNATURE_MARGIN < stand_in.bic):
+            out.append(pair)
+    return out
 
 
 def thin_data(al: Aligned, ctx: ModelContext) -> list[str]:
@@ -240,9 +288,7 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
     none_fit = fit_model((), ctx, y, sigma)
     fams = fit_families(ctx, y, sigma, signals)
     for ff in fams.values():
-        why = _signature_ok(ff, fams, ctx)
-        if why is not None:
-            ff.excluded = why
+        ff.signature_failed = _signature_ok(ff, fams, ctx)
     detected = [s for s in signals if s.detected]
     if not any(s.force_level for s in detected):
         # without a peak-force mismatch, only an effect whose own trace signature is detected can be named
@@ -251,9 +297,12 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
                 ff.excluded = "no peak-force mismatch is detected and its trace signature is not either"
     ranked_singles = sorted(
         ((score(ff.best, fams, ctx), ff) for ff in fams.values()
-         if ff.family.vocabulary and ff.excluded is None and ff.best is not None),
+         if ff.family.vocabulary and ff.excluded is None and ff.signature_failed is None and ff.best is not None),
         key=lambda t: t[0],
     )
+    # a shape that a uniform gain mimics alone may still be the second effect beside another one
+    second_only = [ff for ff in fams.values()
+                   if ff.family.vocabulary and ff.excluded is None and ff.signature_failed and ff.best is not None]
     choice = Choice("none", None, none_fit, fams, [])
     base = none_fit.bic
     if not detected:
@@ -270,7 +319,7 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
         choice.ranked = [(s, ff.best) for s, ff in ranked_singles if ff.best is not None]
         return choice
     singles = [ff for _, ff in ranked_singles]
-    pairs = [m for m in _pairs(singles, ctx, y, sigma) if not cancels(m, fams, ctx, sigma)]
+    pairs = [m for m in _pairs(singles, second_only, fams, ctx, y, sigma) if not cancels(m, fams, ctx, sigma)]
     models = [ff.best for ff in singles if ff.best is not None] + pairs
     ranked = sorted(((score(m, fams, ctx), m) for m in models), key=lambda t: t[0])
     choice.ranked = ranked

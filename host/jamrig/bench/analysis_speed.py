@@ -11,6 +11,7 @@ import numpy as np
 from jamrig.bench.figure import Figure, at_least, at_most, median_time_s
 
 SETPOINTS_KPA = (0.0, 10.0, 20.0, 30.0, 40.0, 55.0, 70.0, 85.0)
+MIRROR_TRIALS = 40  # the simulated rig's generator takes ~3 s a case
 
 
 def peak_figure() -> Figure:
@@ -53,7 +54,7 @@ def bench_figures(trials: int = 200) -> list[Figure]:
         t0 = time.perf_counter()
         doc = reconcile_bench(trials, 7, Path(tmp), workers=2, generator="independent", progress=False)
         wall = time.perf_counter() - t0
-        mirror = reconcile_bench(trials // 2, 7, Path(tmp) / "sim", workers=2, generator="sim", progress=False)
+        mirror = reconcile_bench(MIRROR_TRIALS, 7, Path(tmp) / "sim", workers=2, generator="sim", progress=False)
     s = doc["summary"]
     note = f"independent generator, {trials} blind trials, seed 7"
 
@@ -90,7 +91,7 @@ def bench_figures(trials: int = 200) -> list[Figure]:
     acc = val(m["accuracy"])
     out.append(Figure("reconcile-bench accuracy on the simulated rig's own formulas (mirror)", acc, "1",
                       "target 0.90", 0.90, ">= 0.90", met=at_least(acc, 0.90),
-                      note=f"{trials // 2} trials, generator sim: how well reconcile recovers its classic laws"))
+                      note=f"{MIRROR_TRIALS} trials, generator sim: how well reconcile recovers its classic laws"))
     return out
 
 

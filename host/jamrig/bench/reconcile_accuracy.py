@@ -98,53 +98,30 @@ def independent_case(index: int, seed: int) -> Case:
     )
 
 
-def reference_gp(x_train: np.ndarray, r_train: np.ndarray, x_test: np.ndarray) -> np.ndarray:
-    """The Kennedy-O'Hagan reference: a GP discrepancy over vacuum (scikit-learn, constant x RBF + white noise,
-    maximum marginal likelihood) fitted to the residuals recording - simulation, predicted at x_test."""
-    import warnings
-
-    from sklearn.exceptions import ConvergenceWarning
-    from sklearn.gaussian_process import GaussianProcessRegressor
-    from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
-
-    var = max(float(np.var(r_train)), 1e-8)
-    kernel = ConstantKernel(var, (1e-6 * var, 1e3 * var)) * RBF(20.0, (3.0, 300.0)) + WhiteKernel(
-        0.5 * var, (1e-6 * var, 1e3 * var))
-    gp = GaussianProcessRegressor(kernel=kernel, n_restarts_optimizer=1, random_state=0)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", ConvergenceWarning)
-        gp.fit(x_train[:, None], r_train)
-    return gp.predict(x_test[:, None])
-
-
 def _held_out(dg: Any, al: Any, train: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(reconcile's corrected model, the GP reference) on the cycles not in train, both fitted on train only."""
-    from jamrig_analysis.reconcile.align import cycle_sigma
+    """(reconcile's corrected model, the GP reference) on the cycles not in train, both fitted on train only.
+
+    The reference is Kennedy-O'Hagan's: the simulation plus a GP discrepancy over vacuum (scikit-learn, constant x
+    RBF + white noise). Reconcile's predictor uses the named physics as its mean: the effects refitted on train,
+    plus the same GP of their residuals (it stays ~0 where the physics leaves nothing); without named effects it is
+    the simulation plus its labelled non-parametric discrepancy, i.e. the reference itself.
+    """
     from jamrig_analysis.reconcile.fit import predict, refit
-    from jamrig_analysis.reconcile.gp import fit_gp, noise_covariance
+    from jamrig_analysis.reconcile.gp import smooth_discrepancy
 
     c = al.cycles
     y = c["peak_force_n"].to_numpy(dtype=np.float64)
     sp = c["setpoint_kpa"].to_numpy(dtype=np.float64)
     base = c["sim_force_n"].to_numpy(dtype=np.float64)
     test = ~train
-    gp_ref = base[test] + reference_gp(sp[train], (y - base)[train], sp[test])
+    gp_ref = base[test] + smooth_discrepancy(sp[train], (y - base)[train])(sp[test])
     model = dg.model
-    sigma_real = cycle_sigma(al, with_sim=False)
-
-    def discrepancy(resid: np.ndarray, with_sim: bool) -> np.ndarray:
-        cov = noise_covariance(al, sigma_real, with_sim)[np.ix_(train, train)]
-        return fit_gp(sp[train], resid, cov)(sp[test])
-
-    # the predictor is Kennedy-O'Hagan's with the named physics as its mean: the effects refitted on train, plus
-    # the GP discrepancy of their residuals (it stays ~0 where the physics leaves nothing to explain)
-    if model is not None:
-        th = refit(model, dg.ctx, y, dg.sigma, train)
-        ours = predict(model.terms, th, dg.ctx.subset(test))
-        ours = ours + discrepancy(y[train] - predict(model.terms, th, dg.ctx.subset(train)), False)
-    else:
-        ours = base[test] + discrepancy((y - base)[train], True)
-    return ours, gp_ref
+    if model is None:
+        return gp_ref, gp_ref
+    th = refit(model, dg.ctx, y, dg.sigma, train)
+    ours = predict(model.terms, th, dg.ctx.subset(test))
+    resid = y[train] - predict(model.terms, th, dg.ctx.subset(train))
+    return ours + smooth_discrepancy(sp[train], resid)(sp[test]), gp_ref
 
 
 def _rmse(a: np.ndarray, b: np.ndarray) -> float:

@@ -142,12 +142,13 @@ def draw_speeds(rng: np.random.Generator, mode: str) -> tuple[float, float]:
 
 
 def make_rate_visible(shape: Shape, rng: np.random.Generator) -> Shape:
-    """The shape changed (if needed) so that rate dependence can be seen: speeds differ, the simulation has traces."""
+    """The shape changed (if needed) so that rate dependence can be seen: speeds differ and both sides have traces
+    (a summary carries no lift speed, so without traces on both sides the speed ratio is unknown)."""
     out = shape
     if not out.speeds_differ:
         mode = "fast3x" if rng.random() < 0.5 else "different"
         real, sim = draw_speeds(rng, mode)
         out = replace(out, speed_mode=mode, real_lift_speed_mm_s=real, sim_lift_speed_mm_s=sim)
-    if not out.sim_has_traces:
-        out = replace(out, detail="traces" if out.detail == "sim_summary" else "real_summary")
+    if out.detail != "traces":
+        out = replace(out, detail="traces")
     return out

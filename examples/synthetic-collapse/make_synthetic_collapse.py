@@ -1,4 +1,5 @@
-"""Generate the paper example: a linear simulation summary and a recording whose force collapses above ~40 kPa."""
+"""Generate the synthetic collapse case: a linear simulation summary and a recording whose force collapses above
+~40 kPa (both made by the simulated rig; see README.md)."""
 
 from pathlib import Path
 
