@@ -53,7 +53,8 @@ def test_summary_rates_follow_their_definitions():
     assert s["oov_wrong_name_rate"] == 0.5 and s["oov_unexplained_rate"] == 0.5
     assert s["false_attribution_rate"] == pytest.approx(1 / 5)
     g = s["loso_vs_gp"]
-    assert g["trials"] == 9 - 2 and g["max_ratio"] == pytest.approx(1.2) and g["share_above_1p1"] == pytest.approx(1 / 7)
+    assert g["trials"] == 9 - 2 and g["max_ratio"] == pytest.approx(1.2)
+    assert g["share_above_1p1"] == pytest.approx(1 / 7)
     assert s["confusion"]["wear"] == {"membrane_stretch": 1, "none": 1}
     assert s["per_effect"]["none"] == {"trials": 2, "correct": 1}
 
