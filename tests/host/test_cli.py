@@ -58,9 +58,9 @@ def test_run_refuses_to_overwrite_a_recording(tmp_path: Path, capsys: pytest.Cap
     assert out.read_bytes() == b"precious"
 
 
-def test_reconcile_names_the_papers_missing_physics(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    paper = ROOT / "examples" / "paper"
-    out = tmp_path / "paper"
+def test_reconcile_names_the_synthetic_collapse(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    paper = ROOT / "examples" / "synthetic-collapse"
+    out = tmp_path / "collapse"
     assert main(["reconcile", "--sim", str(paper / "sim_summary.csv"), "--real", str(paper / "recording.csv"),
                  "--out", str(out)]) == 0
     lines = [line for line in capsys.readouterr().out.splitlines() if line.strip()]
