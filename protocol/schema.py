@@ -39,6 +39,7 @@ class Field:
     enum: str | None = None
     flags: bool = False
     doc: str = ""
+    default: int | None = None
 
     @property
     def is_tail(self) -> bool:
@@ -61,6 +62,20 @@ class Message:
     fields: list[Field]
     kind: str = "command"
     reply: str | None = None
+    allowed: tuple[str, ...] = ()  # states beyond idle-after-HELLO a command is accepted in (GATE_STATES)
+
+
+GATE_STATES: tuple[str, ...] = ("faulted", "busy", "before_hello")
+
+
+@dataclass
+class Limit:
+    """One of the device's fixed limits or timings ([device] table)."""
+
+    name: str
+    value: int
+    unit: str
+    doc: str
 
 
 @dataclass
@@ -77,6 +92,19 @@ class Schema:
     messages: list[Message]
     hash32: int
     raw: dict = field(repr=False, default_factory=dict)
+    device: list[Limit] = field(default_factory=list)
+
+    def limit(self, name: str) -> int:
+        """Value of a [device] limit."""
+        for lim in self.device:
+            if lim.name == name:
+                return lim.value
+        raise KeyError(name)
+
+    @property
+    def commands(self) -> list[Message]:
+        """The host-to-device messages."""
+        return [m for m in self.messages if m.direction == "host_to_device"]
 
     def fixed_size(self, fields: list[Field]) -> int:
         size = 0
@@ -140,6 +168,7 @@ def load(path: Path = SCHEMA_PATH) -> Schema:
                 fields=[_field(f) for f in m["fields"]],
                 kind=kind,
                 reply=m.get("reply"),
+                allowed=tuple(m.get("allowed", ())),
             )
         )
     schema = Schema(
@@ -155,6 +184,7 @@ def load(path: Path = SCHEMA_PATH) -> Schema:
         messages=messages,
         hash32=schema_hash(text),
         raw=raw,
+        device=[Limit(k, v["value"], v.get("unit", "1"), v.get("doc", "")) for k, v in raw.get("device", {}).items()],
     )
     _check(schema)
     return schema
@@ -190,3 +220,23 @@ def _check(s: Schema) -> None:
             size += tail.max * item
         if size > s.max_payload:
             raise SchemaError(f"{m.name}: largest payload {size} > max_payload {s.max_payload}")
+        if m.direction == "host_to_device":
+            if "allowed" not in s.raw["message"][[x["name"] for x in s.raw["message"]].index(m.name)]:
+                raise SchemaError(f"{m.name}: a command needs `allowed` (the states it is accepted in)")
+            bad = set(m.allowed) - set(GATE_STATES)
+            if bad:
+                raise SchemaError(f"{m.name}: allowed {sorted(bad)} not among {GATE_STATES}")
+        elif m.allowed:
+            raise SchemaError(f"{m.name}: only commands have `allowed`")
+    for st in s.structs.values():
+        for f in st.fields:
+            if f.default is not None and f.min is not None and f.max is not None and not f.min <= f.default <= f.max:
+                raise SchemaError(f"{st.name}.{f.name}: default {f.default} outside [{f.min}, {f.max}]")
+    config = s.structs.get("DeviceConfig")
+    if config is not None and any(f.default is None for f in config.fields):
+        raise SchemaError("DeviceConfig: every field needs a default")
+    samples = next((f for f in s.message("SAMPLES").fields if f.array), None) if "SAMPLES" in names else None
+    if samples is not None and s.device and s.limit("samples_per_frame") != samples.max:
+        raise SchemaError("[device] samples_per_frame differs from SAMPLES.samples max")
+    if s.device and not 0 < s.limit("sample_ring") < 128:
+        raise SchemaError("[device] sample_ring must be 1..127 (running counts compare modulo 256)")

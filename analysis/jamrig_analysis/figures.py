@@ -11,16 +11,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from jamrig.protocol.contract import CYCLE_PHASES, PHASE_LABELS
 from jamrig_analysis.stats import LinearFit
-
-PHASE_NAMES: dict[int, str] = {
-    1: "1 home",
-    2: "2 tare",
-    3: "3 condition",
-    4: "4 down",
-    5: "5 jam",
-    6: "6 lift",
-}
 
 
 def holding_force_figure(
@@ -65,10 +57,10 @@ def trace_figure(trace: pd.DataFrame, peak_t_s: float, peak_force_n: float, path
     t = trace["t_s"].to_numpy()
     ph = trace["phase"].to_numpy()
     colors = plt.get_cmap("Pastel1")
-    for p in range(1, 7):
+    for i, p in enumerate(CYCLE_PHASES):
         m = ph == p
         if m.any():
-            ax.axvspan(t[m].min(), t[m].max(), color=colors(p - 1), alpha=0.5, lw=0, label=PHASE_NAMES[p])
+            ax.axvspan(t[m].min(), t[m].max(), color=colors(i), alpha=0.5, lw=0, label=PHASE_LABELS[p])
     ax.plot(t, trace["force_n"], color="black", lw=1, label="force")
     ax.plot([peak_t_s], [peak_force_n], "o", color="#c44e52", label=f"holding force {peak_force_n:.3g} N")
     ax.set_xlabel("time in cycle [s]")

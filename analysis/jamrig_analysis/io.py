@@ -10,8 +10,12 @@ import h5py
 import numpy as np
 import pandas as pd
 
+from jamrig.protocol.contract import FIRST_PHASE, LAST_PHASE
+from jamrig.protocol.messages import Phase
 from jamrig.recording import RecordingError, read_recording
 from jamrig_analysis.peaks import extract_peak
+
+FIRST, LAST = int(FIRST_PHASE), int(LAST_PHASE)
 
 TRACE_COLUMNS: tuple[str, ...] = (
     "setpoint_kpa",
@@ -191,10 +195,11 @@ def load_csv(path: str | Path) -> CampaignData:
     num["repeat"] = num["repeat"].astype(int)
     order_map = _run_order(num)
     if kind == "traces":
-        _check_integer_range(p, num["phase"], "phase", 1, 6, "is outside the phases 1-6")
+        _check_integer_range(p, num["phase"], "phase", FIRST, LAST, f"is outside the phases {FIRST}-{LAST}")
         num["phase"] = num["phase"].astype(np.uint8)
         traces = num[list(TRACE_COLUMNS)].reset_index(drop=True)
-        no_lift = [k for k, g in traces.groupby(["setpoint_kpa", "repeat"])["phase"] if not (g.to_numpy() == 6).any()]
+        no_lift = [k for k, g in traces.groupby(["setpoint_kpa", "repeat"])["phase"]
+                   if not (g.to_numpy() == Phase.LIFT).any()]
         if no_lift:
             sp, rep = no_lift[0]
             raise _fail(p, f"cycle setpoint_kpa={sp}, repeat={rep} has no phase-6 (lift) samples")
@@ -247,10 +252,10 @@ def load_hdf5(path: str | Path) -> CampaignData:
                 row = int(np.flatnonzero(~np.isfinite(v))[0])
                 raise _fail(p, f"{name}/{d}: sample {row}: non-finite value {v[row]!r}")
         ph = c.traces["phase"].astype(np.int64)
-        if np.any((ph < 1) | (ph > 6)):
-            row = int(np.flatnonzero((ph < 1) | (ph > 6))[0])
-            raise _fail(p, f"{name}/phase: sample {row}: value {ph[row]} is outside the phases 1-6")
-        if not (ph == 6).any():
+        if np.any((ph < FIRST) | (ph > LAST)):
+            row = int(np.flatnonzero((ph < FIRST) | (ph > LAST))[0])
+            raise _fail(p, f"{name}/phase: sample {row}: value {ph[row]} is outside the phases {FIRST}-{LAST}")
+        if not (ph == Phase.LIFT).any():
             raise _fail(p, f"{name}: complete cycle without phase-6 (lift) samples")
         order_map[(float(c.setpoint_kpa), int(c.repeat))] = i + 1
     if not order_map:
@@ -295,7 +300,7 @@ def from_frames(source: str, traces: pd.DataFrame | None = None, summary: pd.Dat
     num["repeat"] = num["repeat"].astype(int)
     order_map = _run_order(num)
     if kind == "traces":
-        _check_integer_range(p, num["phase"], "phase", 1, 6, "is outside the phases 1-6")
+        _check_integer_range(p, num["phase"], "phase", FIRST, LAST, f"is outside the phases {FIRST}-{LAST}")
         num["phase"] = num["phase"].astype(np.uint8)
         return CampaignData(source=source, kind="traces", cycles=cycles_from_traces(num, order_map), traces=num)
     cycles = pd.DataFrame({c: np.full(len(num), np.nan) for c in CYCLE_COLUMNS})

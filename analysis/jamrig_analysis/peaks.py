@@ -7,8 +7,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-LIFT_PHASE = 6
-PRE_CONTACT_PHASES = (2, 3)
+from jamrig.protocol.messages import Phase
+
+LIFT_PHASE = Phase.LIFT
+PRE_CONTACT_PHASES = (Phase.TARE, Phase.CONDITION)
 MAD_TO_SIGMA = 1.482602218505602
 SUPPORT_K_SIGMA = 4.0
 NOISE_MAX_SAMPLES = 65536

@@ -263,7 +263,7 @@ TEST_P(FaultInPhase, ReachesTheSafeStateReportsAndLatches) {
   attach_cube(r, 8000);
   // 10 Hz conversions make the tare phase last 800 ms; a 300 ms link timeout fits every phase.
   proto::SetConfig sc;
-  sc.config = core::default_config();
+  sc.config = proto::default_config();
   sc.config.hx711_rate_hz = 10;
   sc.config.heartbeat_timeout_ms = 300;
   ASSERT_EQ(r.cmd(sc).id, proto::msg_id::ACK);

@@ -267,7 +267,7 @@ TEST(NakPrecedence, BusyBeatsBadValueAndBadValueBeatsNotHomed) {
   EXPECT_EQ(nak_of(r.cmd(proto::Tare{})).error, uint8_t(NakCode::busy));
   EXPECT_EQ(nak_of(r.cmd(proto::Home{})).error, uint8_t(NakCode::busy));
   proto::SetConfig sc;
-  sc.config = core::default_config();
+  sc.config = proto::default_config();
   EXPECT_EQ(nak_of(r.cmd(sc)).error, uint8_t(NakCode::busy));
   proto::SetVacuum sv;
   sv.target_pa = 30000;
@@ -352,7 +352,7 @@ TEST(Tare, AveragesEightConversionsOrTimesOut) {
 TEST(Tare, NegativeCalibrationFlipsTheSign) {
   Rig r;
   proto::SetConfig sc;
-  sc.config = core::default_config();
+  sc.config = proto::default_config();
   sc.config.load_counts_per_n = -20000;
   ASSERT_EQ(r.cmd(sc).id, proto::msg_id::ACK);
   r.cmd(proto::Tare{});
@@ -368,7 +368,7 @@ TEST(Tare, NegativeCalibrationFlipsTheSign) {
 TEST(Config, RoundTripsAndAppliesARateChange) {
   Rig r;
   proto::SetConfig sc;
-  sc.config = core::default_config();
+  sc.config = proto::default_config();
   sc.config.travel_um = 50000;
   sc.config.hx711_rate_hz = 10;
   EXPECT_EQ(r.cmd(sc).id, proto::msg_id::ACK);
@@ -389,11 +389,11 @@ class ConfigRejects : public ::testing::TestWithParam<BadField> {};
 TEST_P(ConfigRejects, OutOfRangeFieldIsBadValueAndChangesNothing) {
   Rig r;
   proto::SetConfig sc;
-  sc.config = core::default_config();
+  sc.config = proto::default_config();
   GetParam().set(sc.config);
   EXPECT_EQ(nak_of(r.cmd(sc)).error, uint8_t(NakCode::bad_value));
   proto::Config c = r.cmd(proto::GetConfig{}).as<proto::Config>();
-  proto::DeviceConfig d = core::default_config();
+  proto::DeviceConfig d = proto::default_config();
   uint8_t a[proto::DeviceConfig::kSize], b[proto::DeviceConfig::kSize];
   proto::pack(c.config, a);
   proto::pack(d, b);
@@ -451,7 +451,7 @@ TEST(Heartbeat, KeptAliveByAnyCommandAndNotArmedWithoutHello) {
 TEST(Heartbeat, ZeroTimeoutDisablesIt) {
   Rig r;
   proto::SetConfig sc;
-  sc.config = core::default_config();
+  sc.config = proto::default_config();
   sc.config.heartbeat_timeout_ms = 0;
   r.cmd(sc);
   r.cmd(proto::Hello{});

@@ -128,7 +128,7 @@ TEST(MoveExecution, TriangleMoveAndTheWayBack) {
 TEST(MoveExecution, StepRateIsClampedToTheGenerator) {
   MoveRun m;
   proto::SetConfig sc;
-  sc.config = default_config();
+  sc.config = proto::default_config();
   sc.config.steps_per_mm = 2000;  // 20 mm/s would be 40000 steps/s
   sc.config.accel_um_s2 = 2000000;
   ASSERT_EQ(m.r.cmd(sc).id, proto::msg_id::ACK);

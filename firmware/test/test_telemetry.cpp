@@ -103,7 +103,7 @@ TEST(TelemetryOnTheLink, HundredHertzSendsPairsEvery20ms) {
 TEST(TelemetryOnTheLink, MaximumRateAt115200HasNoGaps) {
   Rig r;
   proto::SetConfig sc;
-  sc.config = core::default_config();
+  sc.config = proto::default_config();
   sc.config.sample_rate_hz = 500;
   ASSERT_EQ(r.cmd(sc).id, proto::msg_id::ACK);
   size_t from = r.of(proto::msg_id::SAMPLES).size();
@@ -157,7 +157,7 @@ TEST(TelemetryOnTheLink, BlockedLinkDropsAndCountsAndTheHostSeesTheGap) {
 TEST(TelemetryOnTheLink, RateZeroStops) {
   Rig r;
   proto::SetConfig sc;
-  sc.config = core::default_config();
+  sc.config = proto::default_config();
   sc.config.sample_rate_hz = 0;
   r.cmd(sc);
   r.run_ms(50);

@@ -94,7 +94,7 @@ TEST(SetVacuum, TargetNotReachedInTimeIsPressureTimeout) {
 TEST(SetVacuum, OverVacuumTripsFromIdle) {
   Rig r;
   proto::SetConfig sc;
-  sc.config = core::default_config();
+  sc.config = proto::default_config();
   sc.config.max_vacuum_pa = 45000;
   r.cmd(sc);
   proto::SetVacuum sv;

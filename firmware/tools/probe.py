@@ -9,25 +9,13 @@ import sys
 import tempfile
 from pathlib import Path
 
+from jamrig.protocol import contract
 from jamrig.protocol import messages as m
 from jamrig.protocol.frame import decode_frame, encode_frame
 
 FW = Path(__file__).resolve().parent.parent
-DEFAULTS = m.DeviceConfig(
-    steps_per_mm=400,
-    max_speed_um_s=20000,
-    accel_um_s2=100000,
-    travel_um=100000,
-    home_speed_um_s=5000,
-    max_vacuum_pa=90000,
-    pressure_tolerance_pa=1000,
-    pressure_timeout_ms=10000,
-    heartbeat_timeout_ms=2000,
-    sample_rate_hz=520,  # the 115200-baud image's INFO maximum (core/config.h)
-    load_counts_per_n=20000,
-    load_rated_n=50,
-    hx711_rate_hz=80,
-)
+# the device's defaults, streaming at the 115200-baud image's INFO maximum (core/config.h)
+DEFAULTS = dataclasses.replace(contract.DEFAULT_CONFIG, sample_rate_hz=520)
 
 
 def main() -> int:

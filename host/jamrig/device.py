@@ -9,6 +9,7 @@ import time
 from dataclasses import dataclass
 
 from jamrig.link import HandshakeError, Link, LinkError
+from jamrig.protocol import contract
 from jamrig.protocol import messages as m
 
 
@@ -38,8 +39,8 @@ class DeviceInfo:
             firmware_version=f"{info.fw_major}.{info.fw_minor}.{info.fw_patch}",
             device_kind=kind,
             build_flags=info.build_flags,
-            max_vacuum_kpa=info.max_vacuum_pa / 1000.0,
-            travel_mm=info.travel_um / 1000.0,
+            max_vacuum_kpa=contract.physical(info, "max_vacuum_pa"),
+            travel_mm=contract.physical(info, "travel_um"),
             max_sample_rate_hz=info.max_sample_rate_hz,
             samples_per_frame=info.samples_per_frame,
         )
@@ -97,10 +98,10 @@ class Device:
         self.link.request(m.Tare())
 
     def move(self, target_mm: float, speed_mm_s: float) -> None:
-        self.link.request(m.Move(target_um=round(target_mm * 1000), speed_um_s=round(speed_mm_s * 1000)))
+        self.link.request(contract.from_physical(m.Move, target_um=target_mm, speed_um_s=speed_mm_s))
 
     def set_vacuum(self, target_kpa: float) -> None:
-        self.link.request(m.SetVacuum(target_pa=round(target_kpa * 1000)))
+        self.link.request(contract.from_physical(m.SetVacuum, target_pa=target_kpa))
 
     def vent(self) -> None:
         self.link.request(m.Vent())

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
 from jamrig.link.probe import Probe
+from jamrig.protocol import contract
 from jamrig.protocol import messages as m
 from jamrig.sim import RigParams
 
@@ -37,12 +39,8 @@ class Rig:
 
 
 def default_config(**changes: int) -> m.DeviceConfig:
-    """DEVICE.md's defaults, with changes."""
-    base = dict(steps_per_mm=400, max_speed_um_s=20000, accel_um_s2=100000, travel_um=100000, home_speed_um_s=5000,
-                max_vacuum_pa=90000, pressure_tolerance_pa=1000, pressure_timeout_ms=10000, heartbeat_timeout_ms=2000,
-                sample_rate_hz=100, load_counts_per_n=20000, load_rated_n=50, hx711_rate_hz=80)
-    base.update(changes)
-    return m.DeviceConfig(**base)
+    """The device's defaults (the schema's), with changes."""
+    return dataclasses.replace(contract.DEFAULT_CONFIG, **changes)
 
 
 def short_cycle(**changes: int) -> m.CycleParams:

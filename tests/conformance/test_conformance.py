@@ -10,6 +10,7 @@ from cobs import cobs
 from conf_helpers import DIFFERENCES, INJECTING, Rig, default_config, short_cycle
 
 from jamrig.link.probe import is_safe, raw_frame
+from jamrig.protocol import contract
 from jamrig.protocol import messages as m
 from jamrig.protocol.frame import encode_frame
 
@@ -23,6 +24,11 @@ def nak(reply: m.Message) -> int:
 
 def assert_safe(st: m.Status) -> None:
     assert is_safe(st.flags), f"not the safe state: flags {m.Flag(st.flags)!r}"
+
+
+def assert_vented_and_still(st: m.Status) -> None:
+    """After a completed cycle: vented and still (the motor driver may hold the carriage)."""
+    assert is_safe(st.flags & ~m.Flag.MOTOR_ENABLED), f"not vented and still: flags {m.Flag(st.flags)!r}"
 
 
 def wait_fault(rig: Rig, code: int, timeout_s: float = 20.0, since: int = 0) -> m.Fault:
@@ -126,8 +132,8 @@ def test_full_cycle_six_phases(connect) -> None:
     st = p.status()
     assert st.state == m.State.IDLE and st.phase == m.Phase.IDLE and st.fault == F.NONE
     assert st.flags & m.Flag.HOMED and st.flags & m.Flag.TARED
-    assert_safe(st)
-    peak_n = res.peak_counts / 20000
+    assert_vented_and_still(st)
+    peak_n = res.peak_counts / contract.DEFAULT_CONFIG.load_counts_per_n
     assert peak_n > 0.5, res  # the jammed bag held the cube while lifting
     if rig.backend == "sim":
         truth = rig.device.truth[-1].peak_force_sampled_n
@@ -396,3 +402,34 @@ def test_move_after_travel_shrunk(connect) -> None:
     assert st.state == m.State.FAULTED and st.fault == F.TRAVEL_LIMIT, st
     assert faults and faults[0].value_a == 2000 and faults[0].value_b == 1200, faults
     assert_safe(st)
+
+
+def test_samples_carry_the_phase_running_when_they_were_taken(connect) -> None:
+    """Two cycles back to back: every sample's phase is the one its PHASE_EVENTs bracket at its time (within one
+    control pass of a transition); between the cycles the samples are idle, never the last cycle's lift."""
+    rig = connect()
+    p = rig.probe
+    p.ack(m.SetConfig(config=default_config(home_speed_um_s=20000, sample_rate_hz=200)))
+    first_ev, first_s = len(p.got.events), len(p.got.samples)
+    for cid in (1, 2):
+        since = len(p.got.events)
+        p.ack(m.RunCycle(params=short_cycle(cycle_id=cid, lift_travel_um=1500)))
+        p.wait_event(lambda e: isinstance(e, m.CycleResult), 60.0, since)
+    p.pump(0.1)
+    marks = sorted((fr.message.t_us, fr.message.phase if fr.message.entered else int(m.Phase.IDLE))
+                   for fr in p.got.events[first_ev:] if isinstance(fr.message, m.PhaseEvent))
+    samples = [s for f in p.got.samples[first_s:] for s in f.samples]
+    t_first, t_last = marks[0][0], marks[-1][0]
+    inside = [s for s in samples if t_first <= s.t_us <= t_last]
+    assert len(inside) > 100
+    tolerance_us = 2000  # one control pass: an event is stamped at a pass's start, the snapshot at its end
+    wrong = []
+    for s in inside:
+        at = [ph for t, ph in marks if t <= s.t_us]
+        expected = at[-1]
+        near = any(abs(s.t_us - t) <= tolerance_us for t, _ in marks)
+        if s.phase != expected and not near:
+            wrong.append((s.t_us, s.phase, expected))
+    assert not wrong, wrong[:5]
+    between = [s for s in inside if s.t_us > marks[11][0] + tolerance_us and s.t_us < marks[12][0] - tolerance_us]
+    assert all(s.phase == m.Phase.IDLE for s in between)

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 from PySide6 import QtCore, QtWidgets
 
-from jamrig.campaign.collector import rows_to_traces
 from jamrig.gui.app import main, parse_args
 from jamrig.gui.browser import RecordingBrowser, cycle_segments
 from jamrig.gui.labels import explain_fault, flags_text, is_safe
@@ -19,6 +18,7 @@ from jamrig.gui.window import MainWindow
 from jamrig.gui.worker import UiQueue
 from jamrig.protocol import messages as m
 from jamrig.recording import CycleData, RecordingWriter, RunMeta
+from jamrig.samples import to_physical
 
 
 def test_trace_buffer_unwraps_the_device_clock_and_keeps_the_newest() -> None:
@@ -95,7 +95,7 @@ def _write_recording(path: Path) -> list[CycleData]:
         status = "complete" if i < 3 else "aborted"
         cycles.append(CycleData(plan_index=i, setpoint_kpa=sp, repeat=rep, status=status, started="t",
                                 peak_force_n=peak if status == "complete" else float("nan"),
-                                traces=rows_to_traces(rows, int(rows[0, 1]), CALIB)))
+                                traces=to_physical(rows, int(rows[0, 1]), CALIB)))
         plan.append({"index": i, "setpoint_kpa": sp, "repeat": rep})
     w = RecordingWriter(path)
     w.create(RunMeta(created="t", host_version="0", firmware_version="0.0.0", protocol_schema_hash="0x0",

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import re
 import subprocess
 import sys
 
+import pytest
 from conftest import ROOT
 
 from jamrig.protocol import messages as m
@@ -64,5 +66,41 @@ def test_modified_schema_changes_the_hash(tmp_path) -> None:
     assert schema.schema_hash("# a comment\n" + text.replace("\n[[message]]\n", "\n\n[[message]]  # x\n")) == base
     # and a modified copy still loads and reports its own hash
     copy = tmp_path / "messages.toml"
-    copy.write_text(edits[0])
-    assert schema.load(copy).hash32 == schema.schema_hash(edits[0]) != base
+    copy.write_text(edits[3])
+    assert schema.load(copy).hash32 == schema.schema_hash(edits[3]) != base
+
+
+def test_the_device_contract_refuses_an_inconsistent_schema(tmp_path) -> None:
+    """A frame size, a gate or a default that would drift between layers fails at load (so at generate --check)."""
+    schema = load_schema_module()
+    text = SCHEMA_TOML.read_text()
+    broken = {
+        "samples_per_frame": text.replace('array = "Sample", max = 6 }', 'array = "Sample", max = 5 }'),
+        "allowed": text.replace('name = "HOME"\nid = 0x04\ndirection = "host_to_device"\nreply = "ACK"\nallowed = []\n',
+                                'name = "HOME"\nid = 0x04\ndirection = "host_to_device"\nreply = "ACK"\n'),
+        "default": text.replace('type = "u8", default = 80,', 'type = "u8", default = 8,'),
+        "sample_ring": text.replace("sample_ring = { value = 12,", "sample_ring = { value = 200,"),
+    }
+    for what, edited in broken.items():
+        assert edited != text, f"{what}: edit did not apply; update the test to the schema"
+        copy = tmp_path / f"{what}.toml"
+        copy.write_text(edited)
+        with pytest.raises(schema.SchemaError):
+            schema.load(copy)
+
+
+def test_generated_contract_matches_the_schema() -> None:
+    """The Python contract is the schema's: defaults, gates and limits (the C++ header comes from the same
+    generator and the native tests build against it)."""
+    from jamrig.protocol import contract
+    from jamrig.protocol import messages as m
+
+    s = load_schema_module().load()
+    cfg = {f.name: f.default for f in s.structs["DeviceConfig"].fields}
+    assert dataclasses.asdict(contract.DEFAULT_CONFIG) == cfg
+    by_id = {c.id: c for c in s.commands}
+    assert {i for i, c in by_id.items() if "faulted" in c.allowed} == contract.WHEN_FAULTED
+    assert {i for i, c in by_id.items() if "busy" not in c.allowed} == contract.NEED_IDLE
+    assert {lim.name: lim.value for lim in s.device} == dataclasses.asdict(contract.DEVICE)
+    assert tuple(p for p in m.Phase if p != m.Phase.IDLE) == contract.CYCLE_PHASES
+    assert contract.DEVICE.samples_per_frame == m.Samples.MAX_ITEMS

@@ -8,6 +8,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
+from jamrig.protocol.messages import Phase
 from jamrig_analysis.io import CampaignData
 from jamrig_analysis.reconcile.leak import SUM_COLUMNS, cycle_sums, hold_pressure_kpa
 from jamrig_analysis.stats import pooled_repeat_std_n
@@ -67,7 +68,7 @@ def plateau_fraction(f_lift: np.ndarray, peak_n: float, noise_n: float) -> float
 def overshoot_kpa(p: np.ndarray, phase: np.ndarray) -> float:
     """Phase-5 vacuum overshoot: the running-median peak of phase 5 above the 95th percentile of its second half
     (the regulated hold with its ripple)."""
-    p5 = p[phase == 5]
+    p5 = p[phase == Phase.JAM]
     if p5.size < 4 * OVERSHOOT_MEDIAN:
         return float("nan")
     k = OVERSHOOT_MEDIAN
@@ -94,7 +95,7 @@ def trace_features(data: CampaignData) -> pd.DataFrame:
         p = g["pressure_kpa"].to_numpy()
         f = g["force_n"].to_numpy()
         ph = g["phase"].to_numpy()
-        lift = np.flatnonzero(ph == 6)
+        lift = np.flatnonzero(ph == Phase.LIFT)
         t_peak = peaks[(float(sp), int(rep))]
         k = int(lift[np.searchsorted(t[lift], t_peak)]) if t_peak <= t[lift[-1]] else int(lift[-1])
         t0 = float(t[lift[0]])
@@ -102,9 +103,9 @@ def trace_features(data: CampaignData) -> pd.DataFrame:
         speed = float((x[lift[0]] - x[lift[-1]]) / dur) if dur > 0 else np.nan
         p_start = float(np.median(p[lift[: 2 * EDGE_SAMPLES + 1]]))
         p_peak = _median_before(p, k)
-        vented = ph == 2
+        vented = ph == Phase.TARE
         t_tare = float(t[vented][-1]) if vented.any() else float(t[0])
-        pre = (ph == 2) | (ph == 3)
+        pre = (ph == Phase.TARE) | (ph == Phase.CONDITION)
         slope = float(np.polyfit(t[pre], f[pre], 1)[0]) if pre.sum() >= 4 and np.ptp(t[pre]) > 0 else np.nan
         after = lift[lift > k + EDGE_SAMPLES]
         post = float(np.median(f[after])) if after.size >= 3 else np.nan

@@ -21,6 +21,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from jamrig.protocol.messages import Phase
+
 # per-cycle regression sums (demeaned within the cycle): phase 5 [t, I] normal equations, phase 6 given drive
 SUM_COLUMNS: tuple[str, ...] = ("p5_stt", "p5_sti", "p5_sii", "p5_sty", "p5_siy", "p6_sti", "p6_sii", "p6_siy")
 MIN_SAMPLES = 6
@@ -45,7 +47,7 @@ def _demeaned_sums(t: np.ndarray, p: np.ndarray) -> tuple[float, float, float, f
 
 def hold_pressure_kpa(t: np.ndarray, p: np.ndarray, phase: np.ndarray) -> float:
     """Regulated vacuum at the end of phase 5 (what the lift starts from)."""
-    m5 = phase == 5
+    m5 = phase == Phase.JAM
     if not m5.any():
         return float("nan")
     t5, p5 = t[m5], p[m5]
@@ -59,7 +61,7 @@ def cycle_sums(t: np.ndarray, p: np.ndarray, phase: np.ndarray, k_peak: int, amb
     hold = hold_pressure_kpa(t, q, phase)
     if not np.isfinite(hold):
         return out
-    idx5 = np.flatnonzero(phase == 5)
+    idx5 = np.flatnonzero(phase == Phase.JAM)
     rising = idx5[(q[idx5] > PUMP_LOW_KPA) & (q[idx5] < hold - max(PUMP_MARGIN_KPA, 0.03 * hold))]
     if rising.size >= MIN_SAMPLES:
         # the first contiguous run (the pump-down; later samples are the hold's noise)
@@ -68,7 +70,7 @@ def cycle_sums(t: np.ndarray, p: np.ndarray, phase: np.ndarray, k_peak: int, amb
         if run.size >= MIN_SAMPLES:
             stt, sti, sii, sty, siy = _demeaned_sums(t[run], q[run])
             out.update(p5_stt=stt, p5_sti=sti, p5_sii=sii, p5_sty=sty, p5_siy=siy)
-    lift = np.flatnonzero(phase == 6)
+    lift = np.flatnonzero(phase == Phase.LIFT)
     seg = lift[lift <= k_peak]
     if seg.size >= MIN_SAMPLES and hold - float(np.median(q[max(k_peak - 2, 0) : k_peak + 1])) > LEAK_VISIBLE_KPA:
         _, sti, sii, _, siy = _demeaned_sums(t[seg], q[seg])

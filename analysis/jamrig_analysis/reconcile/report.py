@@ -13,6 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from jamrig.protocol.messages import Phase
 from jamrig_analysis.reconcile.align import Aligned
 from jamrig_analysis.reconcile.candidates import candidate
 from jamrig_analysis.reconcile.diagnose import Diagnosis, EffectResult
@@ -340,7 +341,7 @@ def _trace_overlay(al: Aligned, path: Path) -> Path:
         tr = data.traces
         avail = np.sort(tr["setpoint_kpa"].unique())
         sp = avail[np.argmin(np.abs(avail - pick))]
-        sel = tr[(tr["setpoint_kpa"] == sp) & (tr["phase"] == 6)]
+        sel = tr[(tr["setpoint_kpa"] == sp) & (tr["phase"] == Phase.LIFT)]
         for i, (_, g) in enumerate(sel.groupby("repeat")):
             x0 = g["position_mm"].iloc[0]
             t0 = g["t_s"].iloc[0]

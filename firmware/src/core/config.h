@@ -1,7 +1,9 @@
-// Device configuration: defaults from DEVICE.md, validation of SET_CONFIG / RUN_CYCLE, unit conversions.
+// Device configuration: validation of SET_CONFIG / RUN_CYCLE, unit conversions (defaults, gates and
+// limits are the schema's: protocol/contract_gen.h).
 #pragma once
 #include <stdint.h>
 
+#include "../protocol/contract_gen.h"
 #include "../protocol/messages_gen.h"
 
 namespace jamrig {
@@ -10,24 +12,21 @@ namespace core {
 constexpr uint8_t kFwMajor = 0;
 constexpr uint8_t kFwMinor = 1;
 constexpr uint8_t kFwPatch = 0;
-constexpr uint32_t kInfoMaxVacuumPa = 85000;   // largest vacuum target accepted
-constexpr uint8_t kSamplesPerFrame = 6;
 
 // The serial line's baud rate (a build parameter: make firmware FW_BAUD=1000000).
 #ifndef JAMRIG_BAUD
 #define JAMRIG_BAUD 115200UL
 #endif
-// Telemetry may fill 93 % of the line (baud / 10 bytes per second); the rest stays free for
-// replies and events, which go first.
-constexpr uint32_t kTelemetryLineSharePct = 93;
-constexpr uint32_t kFullFrameWireBytes =  // a SAMPLES frame of 6: header, counters, CRC, COBS, 0x00
-    proto::kHeaderBytes + proto::Samples::kFixedSize + kSamplesPerFrame * proto::Sample::kSize +
+// Telemetry may fill proto::device::kTelemetryLineSharePct of the line (baud / 10 bytes per second);
+// the rest stays free for replies and events, which go first.
+constexpr uint32_t kFullFrameWireBytes =  // a full SAMPLES frame: header, counters, CRC, COBS, 0x00
+    proto::kHeaderBytes + proto::Samples::kFixedSize + proto::device::kSamplesPerFrame * proto::Sample::kSize +
     proto::kCrcBytes + 2;
 // INFO max_sample_rate_hz: that share in full frames, rounded down to 10 Hz (520 Hz at 115200
 // baud, 4530 Hz at 1,000,000).
 constexpr uint16_t max_sample_rate_hz(uint32_t baud) {
-  return uint16_t(baud / 10u * kTelemetryLineSharePct * kSamplesPerFrame / (100u * kFullFrameWireBytes) /
-                  10u * 10u);
+  return uint16_t(baud / 10u * proto::device::kTelemetryLineSharePct * proto::device::kSamplesPerFrame /
+                  (100u * kFullFrameWireBytes) / 10u * 10u);
 }
 constexpr uint16_t kMaxSampleRateHz = max_sample_rate_hz(JAMRIG_BAUD);
 #ifdef JAMRIG_ESTOP
@@ -35,15 +34,8 @@ constexpr uint16_t kBuildFlags = 1u << 1;  // INFO.build_flags bit 1: e-stop inp
 #else
 constexpr uint16_t kBuildFlags = 0;
 #endif
-constexpr uint32_t kHomingExtraUm = 10000;     // homing may run travel + 10 mm
-constexpr uint32_t kTareTimeoutMs = 500;       // longest gap between two HX711 conversions
-constexpr uint8_t kTareConversions = 8;
-constexpr uint32_t kConditionHoldMs = 500;
-constexpr uint32_t kSampleFlushUs = 20000;     // a SAMPLES frame leaves 20 ms after its first sample
 constexpr float kMaxStepRate = 20000.0f;       // steps/s the step interrupt sustains on the Uno
 constexpr float kMinStepRate = 0.5f;           // slowest step rate (2 s per step)
-
-proto::DeviceConfig default_config();
 
 // SET_CONFIG rules: schema limits, hx711_rate_hz 10 or 80, sample_rate_hz <= INFO maximum.
 bool config_valid(const proto::DeviceConfig& c);

@@ -96,7 +96,7 @@ OpResult Cycle::poll(Device& d, uint32_t now_us, FaultInfo& fault) {
           step_start_us_ = now_us;
         }
       } else if (step_ == Step::hold) {
-        if (uint32_t(now_us - step_start_us_) >= kConditionHoldMs * 1000u) {
+        if (uint32_t(now_us - step_start_us_) >= proto::device::kConditionHoldMs * 1000u) {
           d.set_vacuum_target(0);
           wait_.start(now_us, d.cfg_.pressure_timeout_ms);
           step_ = Step::vent;

@@ -9,17 +9,6 @@ namespace core {
 
 namespace {
 
-bool allowed_when_faulted(uint8_t id) {
-  return id == proto::msg_id::HELLO || id == proto::msg_id::GET_CONFIG ||
-         id == proto::msg_id::GET_STATUS || id == proto::msg_id::HEARTBEAT ||
-         id == proto::msg_id::VENT || id == proto::msg_id::ABORT || id == proto::msg_id::CLEAR_FAULT;
-}
-
-bool needs_idle(uint8_t id) {
-  return id == proto::msg_id::HOME || id == proto::msg_id::TARE || id == proto::msg_id::MOVE ||
-         id == proto::msg_id::SET_CONFIG || id == proto::msg_id::RUN_CYCLE;
-}
-
 }  // namespace
 
 void Device::begin(Hal& hal, uint32_t now_us, uint8_t reset_flags) {
@@ -28,7 +17,7 @@ void Device::begin(Hal& hal, uint32_t now_us, uint8_t reset_flags) {
   last_poll_us_ = now_us;
   last_cmd_us_ = now_us;
   reset_flags_ = reset_flags;
-  cfg_ = default_config();
+  cfg_ = proto::default_config();
   load_.begin(now_us);
   apply_config();
   enter_safe();
@@ -85,6 +74,7 @@ void Device::end_cycle(proto::CycleStatus status, proto::FaultCode code) {
   r.t_us = now_us_;
   link_.event(r);
   state_ = proto::State::idle;
+  publish_inputs();  // samples after the CYCLE_RESULT are idle ones, not the cycle's last phase
 }
 
 void Device::raise_fault(const FaultInfo& f) {
@@ -124,7 +114,7 @@ void Device::start_home() {
   if (!limit_) homed_ = false;  // the position is unknown until the switch closes
   hal_->set_motor_enable(true);
   motor_on_ = true;
-  uint32_t max_steps = uint32_t(um_to_steps(int32_t(cfg_.travel_um + kHomingExtraUm), cfg_.steps_per_mm));
+  uint32_t max_steps = uint32_t(um_to_steps(int32_t(cfg_.travel_um + proto::device::kHomingExtraUm), cfg_.steps_per_mm));
   homing_.start(*hal_, motion_, max_steps, um_rate_to_steps(cfg_.home_speed_um_s, cfg_.steps_per_mm),
                 um_rate_to_steps(cfg_.accel_um_s2, cfg_.steps_per_mm));
 }
@@ -221,11 +211,11 @@ void Device::dispatch(const Command& c) {
 }
 
 bool Device::gate(uint8_t id) {
-  if (state_ == proto::State::faulted && !allowed_when_faulted(id)) {
+  if (state_ == proto::State::faulted && !proto::allowed_when_faulted(id)) {
     nak(proto::NakCode::faulted);
     return false;
   }
-  if (needs_idle(id) && state_ != proto::State::idle) {
+  if (proto::needs_idle(id) && state_ != proto::State::idle) {
     nak(proto::NakCode::busy);
     return false;
   }
@@ -243,10 +233,10 @@ void Device::handle(const proto::Hello&) {
   i.fw_patch = kFwPatch;
   i.device_kind = uint8_t(proto::DeviceKind::firmware);
   i.build_flags = kBuildFlags;
-  i.max_vacuum_pa = kInfoMaxVacuumPa;
+  i.max_vacuum_pa = proto::device::kMaxVacuumPa;
   i.travel_um = cfg_.travel_um;
   i.max_sample_rate_hz = kMaxSampleRateHz;
-  i.samples_per_frame = kSamplesPerFrame;
+  i.samples_per_frame = proto::device::kSamplesPerFrame;
   link_.reply(*hal_, i);
   // The reset cause, once, when the last reset was not a plain power-on or reset button.
   if (!reset_reported_ && (reset_flags_ & (reset_cause::watchdog | reset_cause::brown_out))) {
@@ -306,7 +296,7 @@ void Device::handle(const proto::Move& m) {
 }
 
 void Device::handle(const proto::SetVacuum& m) {
-  if (m.target_pa > kInfoMaxVacuumPa) return nak(proto::NakCode::bad_value);
+  if (m.target_pa > proto::device::kMaxVacuumPa) return nak(proto::NakCode::bad_value);
   ack();
   set_vacuum_target(m.target_pa);
   vacuum_waiting_ = m.target_pa > 0 && state_ != proto::State::cycle;
@@ -329,6 +319,7 @@ void Device::handle(const proto::RunCycle& m) {
   vacuum_waiting_ = false;
   state_ = proto::State::cycle;
   cycle_.start(*this, m.params, now_us_);
+  publish_inputs();  // samples from the cycle's first PHASE_EVENT on carry its phase
 }
 
 void Device::handle(const proto::Abort&) {
@@ -409,7 +400,7 @@ void Device::send_samples() {
     uint16_t wire = uint16_t(proto::kHeaderBytes + proto::Samples::kFixedSize + proto::Sample::kSize * n +
                              proto::kCrcBytes + 2);
     if (!link_.stream_room(*hal_, wire)) return;
-    const proto::Sample* samples[kSamplesPerFrame];
+    const proto::Sample* samples[proto::device::kSamplesPerFrame];
     for (uint8_t i = 0; i < n; ++i) samples[i] = &telemetry_.sample(i);
     link_.stream(*hal_, telemetry_.first_counter(), telemetry_.dropped_so_far(), samples, n);
     telemetry_.pop(n);
@@ -450,7 +441,8 @@ void Device::poll(uint32_t now_us) {
     in.moving = hal_->step_busy();
     in.homing = homing;
     in.position = hal_->step_position();
-    in.limit_zone = int32_t(cfg_.steps_per_mm);  // 1 mm
+    static_assert(proto::device::kLimitAllowanceUm % 1000u == 0, "the allowance is whole millimetres");
+    in.limit_zone = int32_t(cfg_.steps_per_mm) * int32_t(proto::device::kLimitAllowanceUm / 1000u);
     in.travel_steps = travel_steps_;
     in.heartbeat_armed = hb_armed_;
     in.us_since_command = uint32_t(now_us - last_cmd_us_);

@@ -23,7 +23,7 @@ struct FaultInputs {
   bool moving;           // step generator running
   bool homing;           // homing may close the switch
   int32_t position;      // steps
-  int32_t limit_zone;    // steps below home where the closed switch is expected (1 mm)
+  int32_t limit_zone;    // steps below home where the closed switch is expected (kLimitAllowanceUm)
   int32_t travel_steps;
   bool heartbeat_armed;
   uint32_t us_since_command;

@@ -39,9 +39,9 @@ OpResult LoadCell::tare_poll(uint32_t now_us, bool fresh, uint32_t& waited_ms) {
   if (fresh) {
     tare_sum_ += raw_;
     tare_wait_us_ = now_us;
-    if (++tare_n_ >= kTareConversions) {
+    if (++tare_n_ >= proto::device::kTareConversions) {
       // The mean rounded to the nearest count (halves up): floor((sum + 4) / 8).
-      static_assert(kTareConversions == 8, "the shift below divides by 8");
+      static_assert(proto::device::kTareConversions == 8, "the shift below divides by 8");
       offset_ = (tare_sum_ + 4) >> 3;
       tared_ = true;
       return OpResult::done;
@@ -49,7 +49,7 @@ OpResult LoadCell::tare_poll(uint32_t now_us, bool fresh, uint32_t& waited_ms) {
     return OpResult::running;
   }
   waited_ms = uint32_t(now_us - tare_wait_us_) / 1000u;
-  return waited_ms > kTareTimeoutMs ? OpResult::failed : OpResult::running;
+  return waited_ms > proto::device::kConversionTimeoutMs ? OpResult::failed : OpResult::running;
 }
 
 }  // namespace core

@@ -68,7 +68,7 @@ uint8_t Telemetry::batch(uint32_t now_us) const {
   JAMRIG_BARRIER();  // the slots are read after the count that published them
   // Decided on the counters alone (cheap, every pass); the frame is built from the slots.
   uint32_t first = numbers_[head_];
-  uint8_t n = count < kSamplesPerFrame ? count : kSamplesPerFrame;
+  uint8_t n = count < proto::device::kSamplesPerFrame ? count : proto::device::kSamplesPerFrame;
   uint8_t last = uint8_t(head_ + n - 1);
   if (last >= kRing) last = uint8_t(last - kRing);
   bool gap = numbers_[last] - first != uint32_t(n - 1);  // numbers only grow: equal span, no gap
@@ -82,9 +82,9 @@ uint8_t Telemetry::batch(uint32_t now_us) const {
     }
     return n;
   }
-  if (n == kSamplesPerFrame) return n;
+  if (n == proto::device::kSamplesPerFrame) return n;
   // Signed: a sample the interrupt took after this pass read the clock is newer than now_us.
-  bool old = int32_t(now_us - ring_[head_].t_us) >= int32_t(kSampleFlushUs);
+  bool old = int32_t(now_us - ring_[head_].t_us) >= int32_t(proto::device::kSampleFlushMs * 1000u);
   return old ? n : 0;
 }
 

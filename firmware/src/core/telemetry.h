@@ -7,19 +7,16 @@
 #pragma once
 #include <stdint.h>
 
+#include "../protocol/contract_gen.h"
 #include "../protocol/messages_gen.h"
 #include "compiler.h"
 
 namespace jamrig {
 namespace core {
 
-#ifndef JAMRIG_SAMPLE_RING
-#define JAMRIG_SAMPLE_RING 12
-#endif
-
 class Telemetry {
  public:
-  static constexpr uint8_t kRing = JAMRIG_SAMPLE_RING;
+  static constexpr uint8_t kRing = uint8_t(proto::device::kSampleRing);
   static_assert(kRing < 128, "the running counts compare modulo 256");
 
   // Restarts the schedule at `rate_hz` (0 stops sampling); the counter keeps running.

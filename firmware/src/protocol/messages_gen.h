@@ -15,7 +15,7 @@ namespace jamrig {
 namespace proto {
 
 constexpr uint8_t kProtocolVersion = 1;
-constexpr uint32_t kSchemaHash = 0x78809F2DUL;
+constexpr uint32_t kSchemaHash = 0x6C89F6F6UL;
 constexpr size_t kHeaderBytes = 3;
 constexpr size_t kCrcBytes = 2;
 constexpr size_t kMaxPayload = 120;
@@ -161,7 +161,7 @@ struct Sample {
   static constexpr size_t kSize = 18;
   uint32_t t_us;  // s
   int32_t position_steps;  // step
-  int32_t vacuum_pa;  // Pa
+  int32_t vacuum_pa;  // kPa
   int32_t load_counts;  // count
   uint8_t phase;
   uint8_t flags;
@@ -214,8 +214,8 @@ struct DeviceConfig {
   uint32_t accel_um_s2;  // mm/s^2
   uint32_t travel_um;  // mm
   uint32_t home_speed_um_s;  // mm/s
-  uint32_t max_vacuum_pa;  // Pa
-  uint16_t pressure_tolerance_pa;  // Pa
+  uint32_t max_vacuum_pa;  // kPa
+  uint16_t pressure_tolerance_pa;  // kPa
   uint16_t pressure_timeout_ms;  // s
   uint16_t heartbeat_timeout_ms;  // s
   uint16_t sample_rate_hz;  // Hz
@@ -322,13 +322,13 @@ void for_each_field(const DeviceConfig& v, const char* prefix, F& f) {
 // parameters of one six-phase cycle (RUN_CYCLE)
 struct CycleParams {
   static constexpr size_t kSize = 30;
-  uint32_t target_vacuum_pa;  // Pa
+  uint32_t target_vacuum_pa;  // kPa
   uint32_t down_speed_um_s;  // mm/s
   uint32_t lift_speed_um_s;  // mm/s
   uint32_t contact_depth_um;  // mm
   uint32_t lift_travel_um;  // mm
   uint16_t settle_ms;  // s
-  uint32_t conditioning_pa;  // Pa
+  uint32_t conditioning_pa;  // kPa
   uint8_t conditioning_pulses;  // 1
   uint8_t reapply_count;  // 1
   uint16_t cycle_id;  // 1
@@ -595,7 +595,7 @@ struct SetVacuum {
   static constexpr uint8_t kId = 0x07;
   static constexpr size_t kFixedSize = 4;
   static constexpr size_t kMaxSize = 4;  // largest payload
-  uint32_t target_pa;  // Pa
+  uint32_t target_pa;  // kPa
 };
 
 // Writes the payload to p (at least kMaxPayload bytes); returns its length.
@@ -862,7 +862,7 @@ struct Info {
   uint8_t fw_patch;
   uint8_t device_kind;
   uint16_t build_flags;
-  uint32_t max_vacuum_pa;  // Pa
+  uint32_t max_vacuum_pa;  // kPa
   uint32_t travel_um;  // mm
   uint16_t max_sample_rate_hz;  // Hz
   uint8_t samples_per_frame;
@@ -978,7 +978,7 @@ struct Status {
   uint8_t fault;
   uint8_t flags;
   int32_t position_steps;  // step
-  int32_t vacuum_pa;  // Pa
+  int32_t vacuum_pa;  // kPa
   int32_t load_counts;  // count
   uint32_t uptime_ms;  // s
   uint32_t commands_executed;

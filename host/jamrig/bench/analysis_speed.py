@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from jamrig.bench.figure import Figure, at_least, at_most, median_time_s
+from jamrig.protocol import messages as m
 
 SETPOINTS_KPA = (0.0, 10.0, 20.0, 30.0, 40.0, 55.0, 70.0, 85.0)
 MIRROR_TRIALS = 40  # the simulated rig's generator takes ~3 s a case
@@ -20,9 +21,9 @@ def peak_figure() -> Figure:
     n = 10_000_000
     rng = np.random.default_rng(1)
     t = np.arange(n) * 1e-3
-    phase = np.where(np.arange(n) < n // 2, 5, 6).astype(np.uint8)
-    force = np.where(phase == 6, np.minimum(t - t[n // 2], 20.0), 0.0) + rng.normal(0, 0.01, n)
-    pos = 50 - np.where(phase == 6, t - t[n // 2], 0.0)
+    phase = np.where(np.arange(n) < n // 2, m.Phase.JAM, m.Phase.LIFT).astype(np.uint8)
+    force = np.where(phase == m.Phase.LIFT, np.minimum(t - t[n // 2], 20.0), 0.0) + rng.normal(0, 0.01, n)
+    pos = 50 - np.where(phase == m.Phase.LIFT, t - t[n // 2], 0.0)
     s = median_time_s(lambda: extract_peak(t, pos, force, phase), repeats=5)
     rate = n / s
     return Figure("peak extraction rate", rate, "sample/s", "target 1e7", 1e7, ">= 1e7", met=at_least(rate, 1e7),

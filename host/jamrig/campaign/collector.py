@@ -9,12 +9,11 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from jamrig.campaign.control import RunControl
 from jamrig.link import Link, LinkError
 from jamrig.link.link import Received
 from jamrig.protocol import messages as m
+from jamrig.samples import row_of
 
 
 class CycleInterrupted(Exception):
@@ -28,16 +27,8 @@ class CycleInterrupted(Exception):
 
 
 @dataclass
-class Calib:
-    """What turns wire units into physical ones."""
-
-    steps_per_mm: float
-    load_counts_per_n: float
-
-
-@dataclass
 class RawCycle:
-    rows: list[tuple[int, int, int, int, int, int, int]] = field(default_factory=list)
+    rows: list[tuple[int, ...]] = field(default_factory=list)  # raw rows (jamrig.samples.RAW_COLUMNS)
     events: list[dict] = field(default_factory=list)
     t0_us: int | None = None
     result: m.CycleResult | None = None
@@ -46,7 +37,16 @@ class RawCycle:
     last_counter: int | None = None
     last_phase: int = 0
     idle_after: int = 0  # phase-0 samples seen after the cycle's samples (the cycle is over)
+    last_t_us: int | None = None  # device time of the last sample seen
     result_lost: bool = False  # CYCLE_RESULT never arrived; the end was seen in the telemetry
+
+
+TAIL_S = 0.5  # how long the samples still in flight after a CYCLE_RESULT are waited for
+
+
+def _after(t_us: int, ref_us: int) -> bool:
+    """t_us later than ref_us on the wrapping device clock."""
+    return 0 < ((t_us - ref_us) & 0xFFFFFFFF) < 0x80000000
 
 
 def event_dict(msg: m.Message, t0_us: int | None) -> dict:
@@ -131,18 +131,40 @@ class CycleCollector:
             if raw.result is not None:
                 status = m.CycleStatus(raw.result.status)
                 if status == m.CycleStatus.COMPLETE:
+                    self._tail(raw)
                     return raw
                 fault = m.FaultCode(raw.result.fault).name.lower()
                 if status == m.CycleStatus.ABORTED:
                     raise CycleInterrupted("aborted", "cycle aborted", fault)
                 raise CycleInterrupted("faulted", f"device fault: {fault}", fault)
 
+    def _tail(self, raw: RawCycle) -> None:
+        """The samples taken before CYCLE_RESULT that leave after it (events go first on the line): collected
+        until a sample stamped after the result arrives, or TAIL_S passes."""
+        assert raw.result is not None
+        end_us = raw.result.t_us
+        deadline = time.monotonic() + TAIL_S
+        while raw.last_t_us is None or not _after(raw.last_t_us, end_us):
+            try:
+                item = self.link.received.get(timeout=max(deadline - time.monotonic(), 0.0))
+            except queue.Empty:
+                return
+            if not isinstance(item.frame.message, m.Samples):
+                self.link.received.put(item)  # not the cycle's: leave it for the next one
+                return
+            self._handle(item, raw.result.cycle_id, raw)
+
     def _handle(self, item: Received, cycle_id: int, raw: RawCycle) -> None:
         msg = item.frame.message
         if isinstance(msg, m.Samples):
             rows = []
             for i, s in enumerate(msg.samples):
-                if s.phase == 0:
+                raw.last_t_us = s.t_us
+                if raw.t0_us is not None and not _after(s.t_us, raw.t0_us - 1):
+                    continue  # taken before this cycle's first PHASE_EVENT: the previous cycle's tail
+                if raw.result is not None and _after(s.t_us, raw.result.t_us):
+                    continue  # after the CYCLE_RESULT: idle
+                if s.phase == m.Phase.IDLE:
                     if raw.rows or rows:
                         raw.idle_after += 1
                     continue
@@ -158,7 +180,7 @@ class CycleCollector:
                     if gap < 0x80000000:
                         raw.samples_lost += gap
                 raw.last_counter = counter
-                rows.append((counter, s.t_us, s.position_steps, s.vacuum_pa, s.load_counts, s.phase, s.flags))
+                rows.append(row_of(counter, s))
             raw.rows.extend(rows)
             if rows and self.on_rows is not None:
                 self.on_rows(rows)
@@ -175,22 +197,3 @@ class CycleCollector:
         elif isinstance(msg, m.Fault):
             raw.fault = msg
         raw.events.append(event_dict(msg, raw.t0_us))
-
-
-def rows_to_traces(rows: list | np.ndarray, t0_us: int, calib: Calib) -> dict[str, np.ndarray]:
-    """Columns of RECORDING.md from raw sample rows (counter, t_us, steps, Pa, counts, phase, flags)."""
-    a = np.asarray(rows, dtype=np.int64).reshape(-1, 7)
-    t_us = a[:, 1]
-    dt = (t_us - t0_us) & 0xFFFFFFFF  # device clock wraps every 71.6 min
-    return {
-        "t_s": dt * 1e-6,
-        "position_mm": a[:, 2] / calib.steps_per_mm,
-        "pressure_kpa": a[:, 3] / 1000.0,
-        "force_n": a[:, 4] / calib.load_counts_per_n,
-        "phase": a[:, 5],
-        "load_counts": a[:, 4],
-        "position_steps": a[:, 2],
-        "vacuum_pa": a[:, 3],
-        "sample_counter": a[:, 0],
-        "flags": a[:, 6],
-    }

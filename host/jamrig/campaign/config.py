@@ -8,7 +8,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-DEVICE_MAX_VACUUM_KPA = 85.0  # the paper's rig; the handshake may report a lower device limit
+from jamrig.protocol import contract
+
+DEVICE_MAX_VACUUM_KPA = contract.DEVICE.max_vacuum_pa / 1000.0  # the handshake may report a lower device limit
 
 
 class CampaignError(ValueError):

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from jamrig.campaign.collector import Calib, CycleInterrupted, rows_to_traces
+from jamrig.campaign.collector import CycleInterrupted
 from jamrig.campaign.config import Campaign, load_campaign, parse_campaign
 from jamrig.campaign.control import RunControl
 from jamrig.campaign.plan import PlannedCycle, make_plan
@@ -17,6 +17,7 @@ from jamrig.link import LinkError
 from jamrig.link.faults import FaultSpec
 from jamrig.recording import CycleData, RecordingWriter, read_recording
 from jamrig.recording.writer import read_journal
+from jamrig.samples import Calib, to_physical
 
 
 @dataclass
@@ -64,7 +65,7 @@ def _recover_journal(writer: RecordingWriter, calib: Calib, done: set[int]) -> C
     t0 = arr[0][1] if arr else 0
     return CycleData(plan_index=int(head["plan_index"]), setpoint_kpa=float(head["setpoint_kpa"]),
                      repeat=int(head["repeat"]), status="interrupted", started=str(head["started"]),
-                     fault="none", traces=rows_to_traces(arr, t0, calib),
+                     fault="none", traces=to_physical(arr, t0, calib),
                      events=[{"kind": "journal_recovered", "samples": len(arr)}])
 
 

@@ -14,15 +14,17 @@ import serial
 
 from jamrig import __version__
 from jamrig.backends import Backend, open_backend
-from jamrig.campaign.collector import Calib, CycleCollector, CycleInterrupted, RawCycle, rows_to_traces
+from jamrig.campaign.collector import CycleCollector, CycleInterrupted, RawCycle
 from jamrig.campaign.config import Campaign, CampaignError, parse_campaign
 from jamrig.campaign.control import RunControl
 from jamrig.campaign.plan import PlannedCycle, plan_to_json
 from jamrig.device import Device, DeviceInfo
 from jamrig.link import Link, LinkError, NakError
 from jamrig.link.faults import FaultSpec, FaultyPort
+from jamrig.protocol import contract
 from jamrig.protocol import messages as m
 from jamrig.recording import CycleData, RecordingWriter, RunMeta
+from jamrig.samples import Calib, to_physical
 
 DEFAULT_CAMPAIGN = 'name = "scripted"\n'
 
@@ -33,16 +35,17 @@ def now_iso() -> str:
 
 def device_config(c: Campaign, sample_rate_hz: int | None = None) -> m.DeviceConfig:
     cal, va, acq = c.calibration, c.vacuum, c.acquisition
-    return m.DeviceConfig(
+    return contract.from_physical(
+        m.DeviceConfig,
         steps_per_mm=cal.steps_per_mm,
-        max_speed_um_s=round(cal.max_speed_mm_s * 1000),
-        accel_um_s2=round(cal.accel_mm_s2 * 1000),
-        travel_um=round(cal.travel_mm * 1000),
-        home_speed_um_s=round(cal.home_speed_mm_s * 1000),
-        max_vacuum_pa=round(va.trip_kpa * 1000),
-        pressure_tolerance_pa=round(va.tolerance_kpa * 1000),
-        pressure_timeout_ms=round(va.timeout_s * 1000),
-        heartbeat_timeout_ms=round(acq.heartbeat_timeout_s * 1000),
+        max_speed_um_s=cal.max_speed_mm_s,
+        accel_um_s2=cal.accel_mm_s2,
+        travel_um=cal.travel_mm,
+        home_speed_um_s=cal.home_speed_mm_s,
+        max_vacuum_pa=va.trip_kpa,
+        pressure_tolerance_pa=va.tolerance_kpa,
+        pressure_timeout_ms=va.timeout_s,
+        heartbeat_timeout_ms=acq.heartbeat_timeout_s,
         sample_rate_hz=sample_rate_hz if sample_rate_hz is not None else acq.sample_rate_hz,
         load_counts_per_n=cal.load_counts_per_n,
         load_rated_n=cal.load_rated_n,
@@ -62,14 +65,15 @@ class CycleOptions:
 
 def cycle_params(c: Campaign, setpoint_kpa: float, cycle_id: int, opts: CycleOptions) -> m.CycleParams:
     mo, va = c.motion, c.vacuum
-    return m.CycleParams(
-        target_vacuum_pa=round(setpoint_kpa * 1000),
-        down_speed_um_s=round((opts.down_speed_mm_s or mo.down_speed_mm_s) * 1000),
-        lift_speed_um_s=round((opts.lift_speed_mm_s or mo.lift_speed_mm_s) * 1000),
-        contact_depth_um=round(mo.approach_travel_mm * 1000),
-        lift_travel_um=round(mo.lift_travel_mm * 1000),
-        settle_ms=round((va.settle_s if opts.settle_s is None else opts.settle_s) * 1000),
-        conditioning_pa=round(va.conditioning_kpa * 1000),
+    return contract.from_physical(
+        m.CycleParams,
+        target_vacuum_pa=setpoint_kpa,
+        down_speed_um_s=opts.down_speed_mm_s or mo.down_speed_mm_s,
+        lift_speed_um_s=opts.lift_speed_mm_s or mo.lift_speed_mm_s,
+        contact_depth_um=mo.approach_travel_mm,
+        lift_travel_um=mo.lift_travel_mm,
+        settle_ms=va.settle_s if opts.settle_s is None else opts.settle_s,
+        conditioning_pa=va.conditioning_kpa,
         conditioning_pulses=va.conditioning_pulses if opts.conditioning else 0,
         reapply_count=va.reapply_count,
         cycle_id=cycle_id & 0xFFFF,
@@ -160,7 +164,7 @@ class Session:
             self.device.clear_fault()
         self.device.set_config(cfg)
         self.config = self.device.get_config()
-        hb = cfg.heartbeat_timeout_ms / 1000.0
+        hb = contract.physical(cfg, "heartbeat_timeout_ms")
         if hb > 0:
             self.device.start_heartbeat(max(0.05, hb / 4))
         return self.config
@@ -168,7 +172,7 @@ class Session:
     @property
     def calib(self) -> Calib:
         assert self.config is not None
-        return Calib(self.config.steps_per_mm, self.config.load_counts_per_n)
+        return Calib.of(self.config)
 
     # ------------------------------------------------------------------ recording
 
@@ -254,13 +258,13 @@ class Session:
         from jamrig_analysis.peaks import extract_peak
 
         t0 = raw.t0_us if raw.t0_us is not None else (raw.rows[0][1] if raw.rows else 0)
-        traces = rows_to_traces(raw.rows, t0, self.calib)
+        traces = to_physical(raw.rows, t0, self.calib)
         cycle = CycleData(plan_index=index, setpoint_kpa=setpoint_kpa, repeat=repeat, status=status,
                           started=started, fault=fault, samples_lost=raw.samples_lost, traces=traces,
                           events=raw.events)
         if raw.result is not None:
             cycle.firmware_peak_force_n = raw.result.peak_counts / self.calib.load_counts_per_n
-        if status == "complete" and np.any(traces["phase"] == 6):
+        if status == "complete" and np.any(traces["phase"] == m.Phase.LIFT):
             peak = extract_peak(traces["t_s"], traces["position_mm"], traces["force_n"], traces["phase"])
             cycle.peak_force_n = peak.peak_force_n
             cycle.peak_position_mm = peak.peak_position_mm

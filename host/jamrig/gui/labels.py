@@ -3,25 +3,24 @@
 from __future__ import annotations
 
 import re
-import tomllib
 from dataclasses import dataclass
-from functools import cache
-from pathlib import Path
 
+from jamrig.link.probe import is_safe
+from jamrig.protocol import contract
 from jamrig.protocol import messages as m
 
-MESSAGES_TOML = Path(__file__).resolve().parents[3] / "protocol" / "messages.toml"
+__all__ = ["PHASE_COLORS", "PHASE_NAMES", "RIG_FLAGS", "explain_fault", "flags_text", "is_safe", "phase_name"]
 
 PHASE_NAMES: dict[int, str] = {int(p): p.name.lower() for p in m.Phase}
 
 # (r, g, b) per phase; shading uses them with a low alpha, the legend at full strength
 PHASE_COLORS: dict[int, tuple[int, int, int]] = {
-    1: (140, 140, 140),  # home
-    2: (70, 150, 220),  # tare
-    3: (160, 100, 200),  # condition
-    4: (240, 150, 40),  # approach
-    5: (60, 170, 90),  # jam
-    6: (220, 70, 70),  # lift
+    m.Phase.HOME: (140, 140, 140),
+    m.Phase.TARE: (70, 150, 220),
+    m.Phase.CONDITION: (160, 100, 200),
+    m.Phase.APPROACH: (240, 150, 40),
+    m.Phase.JAM: (60, 170, 90),
+    m.Phase.LIFT: (220, 70, 70),
 }
 
 RIG_FLAGS: list[tuple[m.Flag, str]] = [
@@ -54,22 +53,6 @@ def flags_text(flags: int) -> str:
     return " · ".join(parts)
 
 
-def is_safe(flags: int) -> bool:
-    """The safe state of DEVICE.md as far as the flags show it: pump off, valve closed, vent open, still."""
-    f = m.Flag(flags & 0xFF)
-    return (m.Flag.VENT_OPEN in f and m.Flag.PUMP_ON not in f and m.Flag.VALVE_OPEN not in f
-            and m.Flag.MOVING not in f)
-
-
-@cache
-def _fault_docs() -> dict[str, str]:
-    try:
-        table = tomllib.loads(MESSAGES_TOML.read_text())
-    except (OSError, tomllib.TOMLDecodeError):
-        return {}
-    return {str(f["name"]): str(f.get("doc", "")) for f in table.get("fault_code", [])}
-
-
 @dataclass(frozen=True)
 class FaultMeaning:
     """A fault as the operator reads it: its name, what it means, and its two values labelled."""
@@ -93,9 +76,11 @@ def fault_name(code: int | str) -> str:
 
 
 def explain_fault(code: int | str, value_a: int | None = None, value_b: int | None = None) -> FaultMeaning:
-    """Meaning from protocol/messages.toml; the '(value_a = …)' note becomes labelled values."""
+    """Meaning from the schema's fault doc (contract.FAULT_TEXT); the '(value_a = …)' note becomes labelled
+    values."""
     name = fault_name(code)
-    doc = _fault_docs().get(name, "")
+    number = next((int(c) for c in m.FaultCode if c.name.lower() == name), None)
+    doc = contract.FAULT_TEXT.get(number, "") if number is not None else ""
     meaning = re.sub(r"\s*\(value_[ab] .*\)\s*$", "", doc) or name.replace("_", " ")
     labels = dict(re.findall(r"value_([ab]) = ([^,)]+)", doc))
     details = []

@@ -8,8 +8,8 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6 import QtCore, QtGui, QtWidgets
 
-from jamrig.campaign.collector import Calib
 from jamrig.gui.labels import PHASE_COLORS, phase_name
+from jamrig.samples import COL, Calib, as_array, to_physical
 
 pg.setConfigOptions(antialias=False, background="w", foreground="k")
 
@@ -52,11 +52,11 @@ class TraceBuffer:
         return min(self._n, self.capacity)
 
     def extend(self, rows: list | np.ndarray, calib: Calib) -> dict[str, np.ndarray]:
-        """Appends raw rows (counter, t_us, steps, Pa, counts, phase, flags); returns the new columns."""
-        a = np.asarray(rows, dtype=np.int64).reshape(-1, 7)
+        """Appends raw rows (jamrig.samples.RAW_COLUMNS); returns the new columns."""
+        a = as_array(rows)
         if len(a) == 0:
             return {c: np.empty(0) for c in self.COLUMNS}
-        t_us = a[:, 1]
+        t_us = a[:, COL["t_us"]]
         if self._origin_us is None:
             self._origin_us = self._last_us = int(t_us[0])
         prev = np.concatenate(([self._last_us], t_us[:-1]))
@@ -64,18 +64,19 @@ class TraceBuffer:
         elapsed = self._elapsed_us + np.cumsum(steps)
         self._elapsed_us = int(elapsed[-1])
         self._last_us = int(t_us[-1])
+        phys = to_physical(a, 0, calib)  # the time axis is the live view's own (elapsed across cycles)
         new = {
             "t_s": elapsed * 1e-6,
-            "force_n": a[:, 4] / calib.load_counts_per_n,
-            "pressure_kpa": a[:, 3] / 1000.0,
-            "position_mm": a[:, 2] / calib.steps_per_mm,
-            "phase": a[:, 5].astype(np.float64),
-            "flags": a[:, 6].astype(np.float64),
+            "force_n": phys["force_n"],
+            "pressure_kpa": phys["pressure_kpa"],
+            "position_mm": phys["position_mm"],
+            "phase": phys["phase"].astype(np.float64),
+            "flags": phys["flags"].astype(np.float64),
         }
         self._append(new)
-        self._track_phases(new["t_s"], a[:, 5])
+        self._track_phases(new["t_s"], a[:, COL["phase"]])
         self.total_samples += len(a)
-        self.last_flags = int(a[-1, 6])
+        self.last_flags = int(a[-1, COL["flags"]])
         return new
 
     def _append(self, new: dict[str, np.ndarray]) -> None:

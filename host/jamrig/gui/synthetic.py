@@ -7,25 +7,27 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from jamrig.campaign.collector import Calib
+from jamrig.protocol import contract
 from jamrig.protocol import messages as m
+from jamrig.samples import COL, Calib, from_physical
 from jamrig.sim import RigParams
 from jamrig.sim.synth import synthesize_campaign
 
-CALIB = Calib(steps_per_mm=400, load_counts_per_n=20000)
+CALIB = Calib.of(contract.DEFAULT_CONFIG)
 _PHASE_FLAGS = {
-    1: m.Flag.VENT_OPEN | m.Flag.MOTOR_ENABLED | m.Flag.MOVING,
-    2: m.Flag.VENT_OPEN | m.Flag.MOTOR_ENABLED | m.Flag.HOMED,
-    3: m.Flag.PUMP_ON | m.Flag.VALVE_OPEN | m.Flag.MOTOR_ENABLED | m.Flag.HOMED | m.Flag.TARED,
-    4: m.Flag.VENT_OPEN | m.Flag.MOTOR_ENABLED | m.Flag.MOVING | m.Flag.HOMED | m.Flag.TARED,
-    5: m.Flag.PUMP_ON | m.Flag.VALVE_OPEN | m.Flag.MOTOR_ENABLED | m.Flag.HOMED | m.Flag.TARED,
-    6: m.Flag.PUMP_ON | m.Flag.VALVE_OPEN | m.Flag.MOTOR_ENABLED | m.Flag.MOVING | m.Flag.HOMED | m.Flag.TARED,
+    m.Phase.HOME: m.Flag.VENT_OPEN | m.Flag.MOTOR_ENABLED | m.Flag.MOVING,
+    m.Phase.TARE: m.Flag.VENT_OPEN | m.Flag.MOTOR_ENABLED | m.Flag.HOMED,
+    m.Phase.CONDITION: m.Flag.PUMP_ON | m.Flag.VALVE_OPEN | m.Flag.MOTOR_ENABLED | m.Flag.HOMED | m.Flag.TARED,
+    m.Phase.APPROACH: m.Flag.VENT_OPEN | m.Flag.MOTOR_ENABLED | m.Flag.MOVING | m.Flag.HOMED | m.Flag.TARED,
+    m.Phase.JAM: m.Flag.PUMP_ON | m.Flag.VALVE_OPEN | m.Flag.MOTOR_ENABLED | m.Flag.HOMED | m.Flag.TARED,
+    m.Phase.LIFT: m.Flag.PUMP_ON | m.Flag.VALVE_OPEN | m.Flag.MOTOR_ENABLED | m.Flag.MOVING | m.Flag.HOMED
+    | m.Flag.TARED,
 }
 
 
 @dataclass
 class SyntheticRun:
-    """Rows (counter, t_us, steps, Pa, counts, phase, flags) of consecutive cycles, and each cycle's identity."""
+    """Raw rows (jamrig.samples.RAW_COLUMNS) of consecutive cycles, and each cycle's identity."""
 
     rows: np.ndarray
     cycles: list[tuple[float, int, float]]  # (setpoint kPa, repeat, peak force N of phase 6)
@@ -42,19 +44,14 @@ def synthetic_rows(setpoints_kpa: Sequence[float] = (20.0, 40.0), repeats: int =
     t_offset_us = 1_000_000
     n = 0
     for (sp, rep), g in tr.groupby(["setpoint_kpa", "repeat"], sort=False):
-        t_us = t_offset_us + np.round(g["t_s"].to_numpy() * 1e6).astype(np.int64)
         phase = g["phase"].to_numpy().astype(np.int64)
-        flags = np.array([int(_PHASE_FLAGS.get(int(p), 0)) for p in range(7)], dtype=np.int64)[phase]
-        rows = np.column_stack([
-            np.arange(n, n + len(g), dtype=np.int64), t_us & 0xFFFFFFFF,
-            np.round(g["position_mm"].to_numpy() * CALIB.steps_per_mm).astype(np.int64),
-            np.round(g["pressure_kpa"].to_numpy() * 1000).astype(np.int64),
-            np.round(g["force_n"].to_numpy() * CALIB.load_counts_per_n).astype(np.int64),
-            phase, flags,
-        ])
+        flags = np.array([int(_PHASE_FLAGS.get(int(p), 0)) for p in range(len(m.Phase))], dtype=np.int64)[phase]
+        rows = from_physical(g["t_s"].to_numpy(), g["position_mm"].to_numpy(), g["pressure_kpa"].to_numpy(),
+                             g["force_n"].to_numpy(), phase, flags, CALIB, first_counter=n, t0_us=t_offset_us)
+        t_us = rows[:, COL["t_us"]]
         starts.append(n)
         parts.append(rows)
-        lift = phase == 6
+        lift = phase == m.Phase.LIFT
         cycles.append((float(sp), int(rep), float(g["force_n"].to_numpy()[lift].max())))
         n += len(g)
         t_offset_us = int(t_us[-1]) + round(gap_s * 1e6)

@@ -14,7 +14,6 @@ from typing import Any, Protocol
 from PySide6 import QtCore
 
 from jamrig.backends import open_backend
-from jamrig.campaign.collector import Calib
 from jamrig.campaign.config import Campaign
 from jamrig.campaign.control import RunControl
 from jamrig.campaign.runner import Progress, RunResult, run_campaign
@@ -22,6 +21,7 @@ from jamrig.campaign.session import Session
 from jamrig.device import Device, DeviceInfo
 from jamrig.link import Link, LinkError
 from jamrig.protocol import messages as m
+from jamrig.samples import Calib
 
 
 class UiQueue:

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
-import re
 import subprocess
 import tempfile
 from collections.abc import Sequence
@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from jamrig.hil.build import BUILD_DIR, CFLAGS, LIBS, REPO, BuildError, _run
+from jamrig.protocol import contract
 from jamrig.protocol import messages as m
 from jamrig.protocol.frame import Frame, FrameError, FrameReassembler, encode_frame
 
@@ -20,12 +21,10 @@ TIMING_BIN = BUILD_DIR / "timing"
 F_CPU = 16_000_000
 PIN_PUMP, PIN_VENT = 2, 4  # PORTB bits (vent: low = open)
 
-# The defaults of DEVICE.md with a faster motion limit (20 kHz at 400 steps/mm is 50 mm/s); the
+# The device's defaults with a faster motion limit (20 kHz at 400 steps/mm is 50 mm/s); the
 # benchmarks replace sample_rate_hz with the image's INFO maximum (device_info).
-BASE_CONFIG = m.DeviceConfig(steps_per_mm=400, max_speed_um_s=100_000, accel_um_s2=1_000_000, travel_um=100_000,
-                             home_speed_um_s=5000, max_vacuum_pa=90000, pressure_tolerance_pa=1000,
-                             pressure_timeout_ms=10000, heartbeat_timeout_ms=2000, sample_rate_hz=500,
-                             load_counts_per_n=20000, load_rated_n=50, hx711_rate_hz=80)
+BASE_CONFIG = dataclasses.replace(contract.DEFAULT_CONFIG, max_speed_um_s=100_000, accel_um_s2=1_000_000,
+                                  sample_rate_hz=500)
 
 
 def firmware_elf(baud: int) -> Path:
@@ -127,12 +126,8 @@ def device_info(elf: Path) -> m.Info:
 
 
 def ring_samples() -> int:
-    """The firmware's sample ring depth (JAMRIG_SAMPLE_RING in firmware/src/core/telemetry.h)."""
-    text = (REPO / "firmware" / "src" / "core" / "telemetry.h").read_text()
-    found = re.search(r"#define JAMRIG_SAMPLE_RING (\d+)", text)
-    if found is None:
-        raise BuildError("telemetry.h: no JAMRIG_SAMPLE_RING")
-    return int(found.group(1))
+    """The device's sample ring depth (the schema's [device] sample_ring)."""
+    return contract.DEVICE.sample_ring
 
 
 def at_s(seconds: float) -> int:

@@ -13,7 +13,7 @@ from jamrig.protocol import messages as m
 from jamrig.protocol.frame import Frame, FrameError, FrameReassembler, crc16, encode_frame
 
 SAFE_FLAGS = m.Flag.VENT_OPEN
-UNSAFE_FLAGS = m.Flag.PUMP_ON | m.Flag.VALVE_OPEN | m.Flag.MOVING
+UNSAFE_FLAGS = m.Flag.PUMP_ON | m.Flag.VALVE_OPEN | m.Flag.MOVING | m.Flag.MOTOR_ENABLED
 
 
 def raw_frame(msg_id: int, seq: int, payload: bytes, version: int = m.PROTOCOL_VERSION) -> bytes:
@@ -23,7 +23,8 @@ def raw_frame(msg_id: int, seq: int, payload: bytes, version: int = m.PROTOCOL_V
 
 
 def is_safe(flags: int) -> bool:
-    """DEVICE.md safe state as STATUS/Sample flags show it: vent open, pump off, valve closed, not moving."""
+    """DEVICE.md safe state as STATUS/Sample flags show it: vent open, pump off, valve closed, not moving,
+    motor driver disabled."""
     return bool(flags & SAFE_FLAGS) and not flags & UNSAFE_FLAGS
 
 

@@ -11,7 +11,7 @@ from enum import IntEnum, IntFlag
 from typing import ClassVar, Union
 
 PROTOCOL_VERSION = 1
-SCHEMA_HASH = 0x78809F2D
+SCHEMA_HASH = 0x6C89F6F6
 HEADER_BYTES = 3
 CRC_BYTES = 2
 MAX_PAYLOAD = 120
@@ -109,7 +109,7 @@ class Sample:
 
     t_us: int = 0  # s
     position_steps: int = 0  # step
-    vacuum_pa: int = 0  # Pa
+    vacuum_pa: int = 0  # kPa
     load_counts: int = 0  # count
     phase: int = 0
     flags: int = 0
@@ -117,7 +117,7 @@ class Sample:
     _S: ClassVar[struct.Struct] = struct.Struct("<IiiiBB")
     SIZE: ClassVar[int] = 18
     LIMITS: ClassVar[dict[str, tuple[int, int]]] = {}
-    UNITS: ClassVar[dict[str, tuple[str, float]]] = {"t_us": ("s", 1e-06), "position_steps": ("step", 1), "vacuum_pa": ("Pa", 1), "load_counts": ("count", 1)}
+    UNITS: ClassVar[dict[str, tuple[str, float]]] = {"t_us": ("s", 1e-06), "position_steps": ("step", 1), "vacuum_pa": ("kPa", 0.001), "load_counts": ("count", 1)}
 
     def pack(self) -> bytes:
         return self._S.pack(self.t_us, self.position_steps, self.vacuum_pa, self.load_counts, self.phase, self.flags)
@@ -140,8 +140,8 @@ class DeviceConfig:
     accel_um_s2: int = 0  # mm/s^2
     travel_um: int = 0  # mm
     home_speed_um_s: int = 0  # mm/s
-    max_vacuum_pa: int = 0  # Pa
-    pressure_tolerance_pa: int = 0  # Pa
+    max_vacuum_pa: int = 0  # kPa
+    pressure_tolerance_pa: int = 0  # kPa
     pressure_timeout_ms: int = 0  # s
     heartbeat_timeout_ms: int = 0  # s
     sample_rate_hz: int = 0  # Hz
@@ -152,7 +152,7 @@ class DeviceConfig:
     _S: ClassVar[struct.Struct] = struct.Struct("<HIIIIIHHHHiHB")
     SIZE: ClassVar[int] = 37
     LIMITS: ClassVar[dict[str, tuple[int, int]]] = {"steps_per_mm": (1, 10000), "max_speed_um_s": (1, 100000), "accel_um_s2": (1, 2000000), "travel_um": (1000, 500000), "home_speed_um_s": (1, 100000), "max_vacuum_pa": (1000, 100000), "pressure_tolerance_pa": (10, 20000), "pressure_timeout_ms": (100, 60000), "heartbeat_timeout_ms": (0, 60000), "sample_rate_hz": (0, 10000), "load_counts_per_n": (-10000000, 10000000), "load_rated_n": (1, 10000), "hx711_rate_hz": (10, 80)}
-    UNITS: ClassVar[dict[str, tuple[str, float]]] = {"steps_per_mm": ("step/mm", 1), "max_speed_um_s": ("mm/s", 0.001), "accel_um_s2": ("mm/s^2", 0.001), "travel_um": ("mm", 0.001), "home_speed_um_s": ("mm/s", 0.001), "max_vacuum_pa": ("Pa", 1), "pressure_tolerance_pa": ("Pa", 1), "pressure_timeout_ms": ("s", 0.001), "heartbeat_timeout_ms": ("s", 0.001), "sample_rate_hz": ("Hz", 1), "load_counts_per_n": ("count/N", 1), "load_rated_n": ("N", 1), "hx711_rate_hz": ("Hz", 1)}
+    UNITS: ClassVar[dict[str, tuple[str, float]]] = {"steps_per_mm": ("step/mm", 1), "max_speed_um_s": ("mm/s", 0.001), "accel_um_s2": ("mm/s^2", 0.001), "travel_um": ("mm", 0.001), "home_speed_um_s": ("mm/s", 0.001), "max_vacuum_pa": ("kPa", 0.001), "pressure_tolerance_pa": ("kPa", 0.001), "pressure_timeout_ms": ("s", 0.001), "heartbeat_timeout_ms": ("s", 0.001), "sample_rate_hz": ("Hz", 1), "load_counts_per_n": ("count/N", 1), "load_rated_n": ("N", 1), "hx711_rate_hz": ("Hz", 1)}
 
     def pack(self) -> bytes:
         return self._S.pack(self.steps_per_mm, self.max_speed_um_s, self.accel_um_s2, self.travel_um, self.home_speed_um_s, self.max_vacuum_pa, self.pressure_tolerance_pa, self.pressure_timeout_ms, self.heartbeat_timeout_ms, self.sample_rate_hz, self.load_counts_per_n, self.load_rated_n, self.hx711_rate_hz)
@@ -170,13 +170,13 @@ class DeviceConfig:
 class CycleParams:
     """parameters of one six-phase cycle (RUN_CYCLE)"""
 
-    target_vacuum_pa: int = 0  # Pa
+    target_vacuum_pa: int = 0  # kPa
     down_speed_um_s: int = 0  # mm/s
     lift_speed_um_s: int = 0  # mm/s
     contact_depth_um: int = 0  # mm
     lift_travel_um: int = 0  # mm
     settle_ms: int = 0  # s
-    conditioning_pa: int = 0  # Pa
+    conditioning_pa: int = 0  # kPa
     conditioning_pulses: int = 0  # 1
     reapply_count: int = 0  # 1
     cycle_id: int = 0  # 1
@@ -184,7 +184,7 @@ class CycleParams:
     _S: ClassVar[struct.Struct] = struct.Struct("<IIIIIHIBBH")
     SIZE: ClassVar[int] = 30
     LIMITS: ClassVar[dict[str, tuple[int, int]]] = {"target_vacuum_pa": (0, 100000), "down_speed_um_s": (1, 100000), "lift_speed_um_s": (1, 100000), "contact_depth_um": (0, 500000), "lift_travel_um": (0, 500000), "settle_ms": (0, 60000), "conditioning_pa": (0, 100000), "conditioning_pulses": (0, 10), "reapply_count": (0, 10), "cycle_id": (0, 65535)}
-    UNITS: ClassVar[dict[str, tuple[str, float]]] = {"target_vacuum_pa": ("Pa", 1), "down_speed_um_s": ("mm/s", 0.001), "lift_speed_um_s": ("mm/s", 0.001), "contact_depth_um": ("mm", 0.001), "lift_travel_um": ("mm", 0.001), "settle_ms": ("s", 0.001), "conditioning_pa": ("Pa", 1), "conditioning_pulses": ("1", 1), "reapply_count": ("1", 1), "cycle_id": ("1", 1)}
+    UNITS: ClassVar[dict[str, tuple[str, float]]] = {"target_vacuum_pa": ("kPa", 0.001), "down_speed_um_s": ("mm/s", 0.001), "lift_speed_um_s": ("mm/s", 0.001), "contact_depth_um": ("mm", 0.001), "lift_travel_um": ("mm", 0.001), "settle_ms": ("s", 0.001), "conditioning_pa": ("kPa", 0.001), "conditioning_pulses": ("1", 1), "reapply_count": ("1", 1), "cycle_id": ("1", 1)}
 
     def pack(self) -> bytes:
         return self._S.pack(self.target_vacuum_pa, self.down_speed_um_s, self.lift_speed_um_s, self.contact_depth_um, self.lift_travel_um, self.settle_ms, self.conditioning_pa, self.conditioning_pulses, self.reapply_count, self.cycle_id)
@@ -347,7 +347,7 @@ class Move:
 class SetVacuum:
     """regulate the bag to a vacuum (0 closes the valve and vents)"""
 
-    target_pa: int = 0  # Pa
+    target_pa: int = 0  # kPa
 
     ID: ClassVar[int] = 0x07
     NAME: ClassVar[str] = "SET_VACUUM"
@@ -356,7 +356,7 @@ class SetVacuum:
     REPLY: ClassVar[str | None] = 'ACK'
     _S: ClassVar[struct.Struct] = struct.Struct("<I")
     MAX_ITEMS: ClassVar[int] = 0
-    UNITS: ClassVar[dict[str, tuple[str, float]]] = {"target_pa": ("Pa", 1)}
+    UNITS: ClassVar[dict[str, tuple[str, float]]] = {"target_pa": ("kPa", 0.001)}
 
     def pack_payload(self) -> bytes:
         return self._S.pack(self.target_pa)
@@ -574,7 +574,7 @@ class Info:
     fw_patch: int = 0
     device_kind: int = 0
     build_flags: int = 0
-    max_vacuum_pa: int = 0  # Pa
+    max_vacuum_pa: int = 0  # kPa
     travel_um: int = 0  # mm
     max_sample_rate_hz: int = 0  # Hz
     samples_per_frame: int = 0
@@ -586,7 +586,7 @@ class Info:
     REPLY: ClassVar[str | None] = None
     _S: ClassVar[struct.Struct] = struct.Struct("<BIBBBBHIIHB")
     MAX_ITEMS: ClassVar[int] = 0
-    UNITS: ClassVar[dict[str, tuple[str, float]]] = {"max_vacuum_pa": ("Pa", 1), "travel_um": ("mm", 0.001), "max_sample_rate_hz": ("Hz", 1)}
+    UNITS: ClassVar[dict[str, tuple[str, float]]] = {"max_vacuum_pa": ("kPa", 0.001), "travel_um": ("mm", 0.001), "max_sample_rate_hz": ("Hz", 1)}
 
     def pack_payload(self) -> bytes:
         return self._S.pack(self.protocol_version, self.schema_hash, self.fw_major, self.fw_minor, self.fw_patch, self.device_kind, self.build_flags, self.max_vacuum_pa, self.travel_um, self.max_sample_rate_hz, self.samples_per_frame)
@@ -634,7 +634,7 @@ class Status:
     fault: int = 0
     flags: int = 0
     position_steps: int = 0  # step
-    vacuum_pa: int = 0  # Pa
+    vacuum_pa: int = 0  # kPa
     load_counts: int = 0  # count
     uptime_ms: int = 0  # s
     commands_executed: int = 0
@@ -648,7 +648,7 @@ class Status:
     REPLY: ClassVar[str | None] = None
     _S: ClassVar[struct.Struct] = struct.Struct("<BBBBiiiIIIH")
     MAX_ITEMS: ClassVar[int] = 0
-    UNITS: ClassVar[dict[str, tuple[str, float]]] = {"position_steps": ("step", 1), "vacuum_pa": ("Pa", 1), "load_counts": ("count", 1), "uptime_ms": ("s", 0.001)}
+    UNITS: ClassVar[dict[str, tuple[str, float]]] = {"position_steps": ("step", 1), "vacuum_pa": ("kPa", 0.001), "load_counts": ("count", 1), "uptime_ms": ("s", 0.001)}
 
     def pack_payload(self) -> bytes:
         return self._S.pack(self.state, self.phase, self.fault, self.flags, self.position_steps, self.vacuum_pa, self.load_counts, self.uptime_ms, self.commands_executed, self.samples_dropped, self.frames_bad)

@@ -14,9 +14,11 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from jamrig.protocol import messages as m
 from jamrig.recording.model import SCHEMA, TRACE_COLUMNS, CycleData, RunMeta
+from jamrig.samples import RAW_DTYPE
 
-JOURNAL_ROW = struct.Struct("<IIiiiBB")  # counter, t_us, position_steps, vacuum_pa, load_counts, phase, flags
+JOURNAL_ROW = struct.Struct("<I" + m.Sample._S.format.lstrip("<"))  # a raw row (jamrig.samples.RAW_DTYPE)
 JOURNAL_MAGIC = b"JRJ1"
 
 
@@ -131,7 +133,7 @@ class RecordingWriter:
         fh.flush()
         self._journal = fh
 
-    def journal_samples(self, rows: list[tuple[int, int, int, int, int, int, int]]) -> None:
+    def journal_samples(self, rows: list[tuple[int, ...]]) -> None:
         fh = self._journal
         if fh is None:
             return
@@ -161,9 +163,7 @@ def read_journal(path: Path) -> tuple[dict, np.ndarray] | None:
         return None
     body = data[8 + n :]
     body = body[: len(body) - len(body) % JOURNAL_ROW.size]  # a row cut by the kill is dropped
-    dtype = np.dtype([("sample_counter", "<u4"), ("t_us", "<u4"), ("position_steps", "<i4"), ("vacuum_pa", "<i4"),
-                      ("load_counts", "<i4"), ("phase", "u1"), ("flags", "u1")])
-    return head, np.frombuffer(body, dtype=dtype)
+    return head, np.frombuffer(body, dtype=RAW_DTYPE)
 
 
 def _write_lines(g: h5py.Group, name: str, items: list[dict]) -> None:

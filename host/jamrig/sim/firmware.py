@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 
 from cobs import cobs
 
+from jamrig.protocol import contract
 from jamrig.protocol import messages as m
 from jamrig.protocol.frame import MAX_ENCODED, crc16, encode_frame
 from jamrig.sim.effects import Effects
@@ -19,26 +20,11 @@ from jamrig.sim.plant import GripTruth, Plant
 FW_VERSION = (0, 1, 0)
 TICK_US = 1000
 TICK_S = TICK_US * 1e-6
-INFO_MAX_VACUUM_PA = 85000
 INFO_MAX_SAMPLE_RATE_HZ = 520  # the firmware's INFO at 115200 baud (core/config.h; conformance checks both)
-SAMPLES_PER_FRAME = 6
 BUILD_FLAGS = 0b010  # bit 1: e-stop input
-RING_CAPACITY = 32  # telemetry samples buffered on the device (an Uno has 2 KB of RAM)
 TX_ROOM = 64  # a SAMPLES frame is queued only when at most this many bytes wait in the UART buffer
-BATCH_TIMEOUT_US = 20000  # a SAMPLES frame leaves 20 ms after its first sample at the latest
-CONDITION_HOLD_US = 500000
-TARE_CONVERSIONS = 8
-CONVERSION_TIMEOUT_US = 500000
-LIMIT_ALLOWANCE_MM = 1.0  # the switch may stay closed this far below home (its own hysteresis)
+D = contract.DEVICE  # the limits and timings every device shares (messages.toml [device])
 
-DEFAULT_CONFIG = m.DeviceConfig(
-    steps_per_mm=400, max_speed_um_s=20000, accel_um_s2=100000, travel_um=100000, home_speed_um_s=5000,
-    max_vacuum_pa=90000, pressure_tolerance_pa=1000, pressure_timeout_ms=10000, heartbeat_timeout_ms=2000,
-    sample_rate_hz=100, load_counts_per_n=20000, load_rated_n=50, hx711_rate_hz=80)
-
-ALLOWED_WHEN_FAULTED = {m.Hello.ID, m.GetConfig.ID, m.GetStatus.ID, m.Heartbeat.ID, m.Vent.ID, m.Abort.ID,
-                        m.ClearFault.ID}
-NEED_IDLE = {m.Home.ID, m.Tare.ID, m.Move.ID, m.SetConfig.ID, m.RunCycle.ID}
 F = m.FaultCode
 
 
@@ -79,7 +65,7 @@ class SimFirmware:
         self.plant = Plant(rig, effects, seed, dt_s=TICK_S)
         self.effects = self.plant.effects
         self.wall_clock = wall_clock
-        self.config = DEFAULT_CONFIG
+        self.config = contract.DEFAULT_CONFIG
         self.t_us = 0
         self.state = m.State.IDLE
         self.phase = m.Phase.IDLE
@@ -212,9 +198,9 @@ class SimFirmware:
 
     def _execute(self, msg: m.Message) -> m.Message:
         mid = msg.ID
-        if self.state == m.State.FAULTED and mid not in ALLOWED_WHEN_FAULTED:
+        if self.state == m.State.FAULTED and mid not in contract.WHEN_FAULTED:
             return self._nak(msg, m.NakCode.FAULTED)
-        if mid in NEED_IDLE and self.state != m.State.IDLE:
+        if mid in contract.NEED_IDLE and self.state != m.State.IDLE:
             return self._nak(msg, m.NakCode.BUSY)
         cfg = self.config
         ack = m.Ack(command_id=mid)
@@ -222,8 +208,8 @@ class SimFirmware:
             self.hb_armed = True
             return m.Info(protocol_version=m.PROTOCOL_VERSION, schema_hash=m.SCHEMA_HASH, fw_major=FW_VERSION[0],
                           fw_minor=FW_VERSION[1], fw_patch=FW_VERSION[2], device_kind=m.DeviceKind.SIMULATED,
-                          build_flags=BUILD_FLAGS, max_vacuum_pa=INFO_MAX_VACUUM_PA, travel_um=cfg.travel_um,
-                          max_sample_rate_hz=INFO_MAX_SAMPLE_RATE_HZ, samples_per_frame=SAMPLES_PER_FRAME)
+                          build_flags=BUILD_FLAGS, max_vacuum_pa=D.max_vacuum_pa, travel_um=cfg.travel_um,
+                          max_sample_rate_hz=INFO_MAX_SAMPLE_RATE_HZ, samples_per_frame=D.samples_per_frame)
         if isinstance(msg, m.GetConfig):
             return m.Config(config=cfg)
         if isinstance(msg, m.GetStatus):
@@ -250,7 +236,7 @@ class SimFirmware:
             self._start_task(self._move(self._um_to_steps(msg.target_um), msg.speed_um_s), m.State.BUSY)
             return ack
         if isinstance(msg, m.SetVacuum):
-            if msg.target_pa > INFO_MAX_VACUUM_PA:
+            if msg.target_pa > D.max_vacuum_pa:
                 return self._nak(msg, m.NakCode.BAD_VALUE)
             self._set_target(msg.target_pa)
             self._reach = None
@@ -263,8 +249,8 @@ class SimFirmware:
             return ack
         if isinstance(msg, m.RunCycle):
             p = msg.params
-            if (p.out_of_range() or p.target_vacuum_pa > INFO_MAX_VACUUM_PA
-                    or p.conditioning_pa > INFO_MAX_VACUUM_PA or p.contact_depth_um > cfg.travel_um):
+            if (p.out_of_range() or p.target_vacuum_pa > D.max_vacuum_pa
+                    or p.conditioning_pa > D.max_vacuum_pa or p.contact_depth_um > cfg.travel_um):
                 return self._nak(msg, m.NakCode.BAD_VALUE)
             self.cycle = p
             self.cycle_truths.append(CycleTruth(cycle_id=p.cycle_id, target_vacuum_kpa=p.target_vacuum_pa / 1000.0,
@@ -329,6 +315,7 @@ class SimFirmware:
 
     def _safe_state(self) -> None:
         self.motion.stop()
+        self.motor_enabled = False
         self.homing = False
         self.task = None
         self._set_target(0)
@@ -367,15 +354,15 @@ class SimFirmware:
         elif self.vacuum_pa > cfg.max_vacuum_pa:
             self._fault(F.OVER_VACUUM, self.vacuum_pa, cfg.max_vacuum_pa)
         elif (self.limit and self.motion.active and not self.homing
-              and self.position_steps > LIMIT_ALLOWANCE_MM * cfg.steps_per_mm):
+              and self.position_steps > D.limit_allowance_um * 1e-3 * cfg.steps_per_mm):
             self._fault(F.LIMIT_SWITCH, self.position_steps)
         elif self.motion.active and not self.homing and not (
-                -LIMIT_ALLOWANCE_MM * cfg.steps_per_mm <= self.position_steps <= self._travel_steps()):
+                -D.limit_allowance_um * 1e-3 * cfg.steps_per_mm <= self.position_steps <= self._travel_steps()):
             # the step counter outside the travel during a move (a bug, a lost count, a shrunk travel)
             self._fault(F.TRAVEL_LIMIT, self.position_steps, self._travel_steps())
         elif self._new_conv and abs(self.load_counts) > cfg.load_rated_n * abs(cfg.load_counts_per_n):
             self._fault(F.OVERLOAD, self.load_counts)
-        elif self.t_us - self._last_conv_us > CONVERSION_TIMEOUT_US:
+        elif self.t_us - self._last_conv_us > D.conversion_timeout_ms * 1000:
             self._fault(F.LOAD_CELL_TIMEOUT, (self.t_us - self._last_conv_us) // 1000)
         elif self._reach is not None and self.t_us >= self._reach[1]:
             self._fault(F.PRESSURE_TIMEOUT, self.vacuum_pa, self._reach[0])
@@ -461,7 +448,7 @@ class SimFirmware:
         self._next_sample_us += self._sample_period_us
         if self.t_us >= self._next_sample_us:  # never queue a backlog of sample times
             self._next_sample_us = self.t_us + self._sample_period_us
-        if len(self.ring) < RING_CAPACITY:
+        if len(self.ring) < D.sample_ring:
             self.ring.append((self.sample_counter, m.Sample(
                 t_us=self.t_us & 0xFFFFFFFF, position_steps=_i32(self.position_steps), vacuum_pa=_i32(self.vacuum_pa),
                 load_counts=_i32(self.load_counts), phase=self.phase, flags=self.flags())))
@@ -474,11 +461,11 @@ class SimFirmware:
         if len(self.tx) > TX_ROOM:
             return
         first, oldest = ring[0]
-        if len(ring) < SAMPLES_PER_FRAME and (self.t_us - oldest.t_us) & 0xFFFFFFFF < BATCH_TIMEOUT_US:
+        if len(ring) < D.samples_per_frame and (self.t_us - oldest.t_us) & 0xFFFFFFFF < D.sample_flush_ms * 1000:
             return
         batch = [ring.popleft()[1]]
         expect = (first + 1) & 0xFFFFFFFF
-        while ring and len(batch) < SAMPLES_PER_FRAME and ring[0][0] == expect:  # consecutive counters only
+        while ring and len(batch) < D.samples_per_frame and ring[0][0] == expect:  # consecutive counters only
             batch.append(ring.popleft()[1])
             expect = (expect + 1) & 0xFFFFFFFF
         self.tx += encode_frame(m.Samples(first_counter=first, dropped_total=self.dropped, samples=tuple(batch)),
@@ -496,7 +483,7 @@ class SimFirmware:
             self.homed = True
             return
         self.homed = False
-        max_steps = round((cfg.travel_um + 10000) * cfg.steps_per_mm / 1000)
+        max_steps = round((cfg.travel_um + D.homing_extra_um) * cfg.steps_per_mm / 1000)
         start = self.position_steps
         self.motion.start(start - max_steps, cfg.home_speed_um_s * cfg.steps_per_mm / 1000,
                           cfg.accel_um_s2 * cfg.steps_per_mm / 1000)
@@ -516,12 +503,12 @@ class SimFirmware:
     def _tare(self) -> Generator[None, None, None]:
         got: list[int] = []
         waited_from = self.t_us
-        while len(got) < TARE_CONVERSIONS:
+        while len(got) < D.tare_conversions:
             yield
             if self._new_conv:
                 got.append(self.load_raw)
                 waited_from = self.t_us
-            elif self.t_us - waited_from > CONVERSION_TIMEOUT_US:
+            elif self.t_us - waited_from > D.conversion_timeout_ms * 1000:
                 raise _Trip(F.LOAD_CELL_TIMEOUT, (self.t_us - waited_from) // 1000)
         self.tare_offset = round(sum(got) / len(got))
         c = self.load_raw - self.tare_offset
@@ -580,7 +567,7 @@ class SimFirmware:
         for _ in range(p.conditioning_pulses):
             self._set_target(p.conditioning_pa)
             yield from self._wait_within(p.conditioning_pa)
-            yield from self._wait_us(CONDITION_HOLD_US)
+            yield from self._wait_us(D.condition_hold_ms * 1000)
             self._set_target(0)
             yield from self._wait_vented()
 

@@ -8,6 +8,7 @@ from typing import TypeAlias
 
 import numpy as np
 
+from jamrig.protocol import contract
 from jamrig.sim.effects import Effects
 from jamrig.sim.params import RigParams
 
@@ -15,8 +16,8 @@ Num: TypeAlias = float | np.ndarray
 
 HX711_MAX = (1 << 23) - 1
 HX711_MIN = -(1 << 23)
-CONDITION_HOLD_S = 0.5  # DEVICE.md: hold 500 ms at the conditioning vacuum
-TARE_CONVERSIONS = 8  # DEVICE.md: TARE averages 8 HX711 conversions
+CONDITION_HOLD_S = contract.DEVICE.condition_hold_ms * 1e-3  # the hold at the conditioning vacuum
+TARE_CONVERSIONS = contract.DEVICE.tare_conversions  # HX711 conversions TARE averages
 MIN_LIFT_SPEED_MM_S = 0.05  # rate_dependence floor (a stationary bag is not infinitely weak)
 
 

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from jamrig.protocol.messages import Phase as P
 from jamrig.sim import physics as ph
 from jamrig.sim.effects import Effects
 from jamrig.sim.params import RigParams
@@ -193,12 +194,12 @@ def synthesize_campaign(
         t_in = t - starts
         tau_l = np.minimum(t_in, d_lift_move[cyc])
         pos = np.select(
-            [phase == 1, phase <= 3, phase == 4, phase == 5],
+            [phase == P.HOME, phase <= P.CONDITION, phase == P.APPROACH, phase == P.JAM],
             [np.maximum(start_pos[cyc] - home_speed_mm_s * t_in, 0.0), 0.0 * t,
              np.minimum(down_speed_mm_s * t_in, approach), approach + 0.0 * t],
             approach - lift_speed_mm_s * tau_l)
         p = np.zeros_like(t)
-        m3 = phase == 3
+        m3 = phase == P.CONDITION
         for j in range(len(pulse_starts) - 1):
             up = up_first if j == 0 else up_next
             tj = t_in - pulse_starts[j]
@@ -207,12 +208,12 @@ def synthesize_campaign(
                               cond_true)
             vented = ph.pressure_after_kpa(cond_true, np.maximum(tj - up - ph.CONDITION_HOLD_S, 0.0), vent_d, vent_r)
             p = np.where(seg, np.where(tj < up + ph.CONDITION_HOLD_S, ramp, vented), p)
-        p = np.where(phase == 4, ph.pressure_after_kpa(p_after_cond, t_in, vent_d, vent_r), p)
+        p = np.where(phase == P.APPROACH, ph.pressure_after_kpa(p_after_cond, t_in, vent_d, vent_r), p)
         jc = jam_on[cyc]
         p5 = np.where(jc, np.minimum(ph.pressure_after_kpa(p_jam_start, t_in, pump_d, pump_r), target_true[cyc]),
                       ph.pressure_after_kpa(p_jam_start, t_in, vent_d, vent_r))
-        p = np.where(phase == 5, p5, p)
-        m6 = phase == 6
+        p = np.where(phase == P.JAM, p5, p)
+        m6 = phase == P.LIFT
         rel_c = released[cyc]
         t_rel_c = np.where(rel_c, t_rel[cyc], np.inf)
         before_rel = tau_l < t_rel_c
@@ -224,7 +225,7 @@ def synthesize_campaign(
         venting = t_in > d_lift_move[cyc]
         p6 = np.where(venting, ph.pressure_after_kpa(p_end[cyc], t_in - d_lift_move[cyc], vent_d, vent_r), p6)
         p = np.where(m6, p6, p)
-        f = np.where((phase >= 4) & (phase <= 5), ph.pressed_force_n(rig, eff, pos), 0.0)
+        f = np.where((phase >= P.APPROACH) & (phase <= P.JAM), ph.pressed_force_n(rig, eff, pos), 0.0)
         f_stuck = ph.grip_force_n(rig, eff, preload, lift_speed_mm_s * tau_l)
         f_after = ph.released_force_n(rig, np.nan_to_num(f_rel[cyc]), since_rel)
         f6 = np.where(gripped[cyc], np.where(before_rel, f_stuck, f_after), ph.pressed_force_n(rig, eff, pos))
@@ -250,7 +251,7 @@ def synthesize_campaign(
     tare_t = bounds[:, 1] - conv_dt * (ph.TARE_CONVERSIONS + 1) / 2.0
     tare_n = ph.load_offset_n(rig, eff, t_abs0 + tare_t) + rng.normal(0.0, noise_sd / np.sqrt(ph.TARE_CONVERSIONS), n)
     force_meas = (counts - rig.load_cell_counts_per_n * tare_n[cyc]) / rig.load_cell_counts_per_n
-    m6 = phase == 6
+    m6 = phase == P.LIFT
 
     peak = pd.Series(np.where(m6, force_meas, -np.inf)).groupby(cyc).max().reindex(rows).to_numpy()
     summary = pd.DataFrame({"setpoint_kpa": sp_cycle, "repeat": rep_cycle, "peak_force_n": peak})
