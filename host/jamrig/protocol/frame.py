@@ -47,8 +47,19 @@ def encode_frame(message: m.Message, seq: int, version: int = m.PROTOCOL_VERSION
     return cobs.encode(raw) + DELIMITER
 
 
-def decode_body(encoded: bytes) -> Frame:
-    """Decodes the bytes between two delimiters (without the 0x00); raises FrameError."""
+@dataclass(frozen=True, slots=True)
+class RawFrame:
+    """A frame that passed COBS and CRC: its header fields, payload and CRC bytes, not yet a message."""
+
+    version: int
+    msg_id: int
+    seq: int
+    payload: bytes
+    crc: bytes
+
+
+def split_body(encoded: bytes) -> RawFrame:
+    """COBS and CRC of the bytes between two delimiters (without the 0x00); raises FrameError."""
     if not encoded:
         raise FrameError("empty")
     if len(encoded) > MAX_ENCODED:
@@ -62,17 +73,26 @@ def decode_body(encoded: bytes) -> Frame:
     body, crc = raw[:-2], int.from_bytes(raw[-2:], "little")
     if crc16(body) != crc:
         raise FrameError("bad_crc", f"got 0x{crc:04X}, computed 0x{crc16(body):04X}")
-    version, msg_id, seq = body[0], body[1], body[2]
-    if version != m.PROTOCOL_VERSION:
-        raise FrameError("wrong_version", f"version {version}, expected {m.PROTOCOL_VERSION}")
-    cls = m.MESSAGES.get(msg_id)
+    return RawFrame(body[0], body[1], body[2], bytes(body[m.HEADER_BYTES :]), bytes(raw[-2:]))
+
+
+def decode_raw(raw: RawFrame) -> Frame:
+    """The message of a frame that passed COBS and CRC: version, id and length checks; raises FrameError."""
+    if raw.version != m.PROTOCOL_VERSION:
+        raise FrameError("wrong_version", f"version {raw.version}, expected {m.PROTOCOL_VERSION}")
+    cls = m.MESSAGES.get(raw.msg_id)
     if cls is None:
-        raise FrameError("unknown_message", f"id 0x{msg_id:02X}")
+        raise FrameError("unknown_message", f"id 0x{raw.msg_id:02X}")
     try:
-        message = cls.unpack_payload(body[m.HEADER_BYTES :])
+        message = cls.unpack_payload(raw.payload)
     except m.LengthError:
-        raise FrameError("bad_length", f"{cls.NAME} with {len(body) - m.HEADER_BYTES} payload bytes") from None
-    return Frame(seq, message)
+        raise FrameError("bad_length", f"{cls.NAME} with {len(raw.payload)} payload bytes") from None
+    return Frame(raw.seq, message)
+
+
+def decode_body(encoded: bytes) -> Frame:
+    """Decodes the bytes between two delimiters (without the 0x00); raises FrameError."""
+    return decode_raw(split_body(encoded))
 
 
 def decode_frame(wire: bytes) -> Frame:
@@ -85,19 +105,18 @@ def decode_frame(wire: bytes) -> Frame:
     return decode_body(body)
 
 
-class FrameReassembler:
-    """Splits an arbitrary byte stream into frames; resynchronises on the next 0x00.
+class FrameSplitter:
+    """Splits an arbitrary byte stream at its 0x00 delimiters into frames that passed COBS and CRC.
 
-    `feed` yields a Frame or a FrameError for every delimiter seen. A run longer than the
-    largest frame is discarded as it arrives (memory stays bounded) and reported as
-    `oversized` when its delimiter comes.
+    `feed` yields a RawFrame or a FrameError for every delimiter seen. A run longer than the largest frame is
+    discarded as it arrives (memory stays bounded) and reported as `oversized` when its delimiter comes.
     """
 
     def __init__(self) -> None:
         self._buf = bytearray()
         self._overflow = False
 
-    def feed(self, chunk: bytes) -> Iterator[Frame | FrameError]:
+    def feed(self, chunk: bytes) -> Iterator[RawFrame | FrameError]:
         start = 0
         while True:
             end = chunk.find(0, start)
@@ -109,7 +128,7 @@ class FrameReassembler:
                 yield FrameError("oversized", "frame longer than the maximum")
             else:
                 try:
-                    yield decode_body(bytes(self._buf))
+                    yield split_body(bytes(self._buf))
                 except FrameError as err:
                     yield err
             self._buf.clear()
@@ -123,3 +142,23 @@ class FrameReassembler:
         if len(self._buf) > MAX_ENCODED:
             self._buf.clear()
             self._overflow = True
+
+
+class FrameReassembler:
+    """Splits an arbitrary byte stream into decoded frames; resynchronises on the next 0x00.
+
+    `feed` yields a Frame or a FrameError for every delimiter seen (FrameSplitter, then decode_raw).
+    """
+
+    def __init__(self) -> None:
+        self._split = FrameSplitter()
+
+    def feed(self, chunk: bytes) -> Iterator[Frame | FrameError]:
+        for item in self._split.feed(chunk):
+            if isinstance(item, FrameError):
+                yield item
+                continue
+            try:
+                yield decode_raw(item)
+            except FrameError as err:
+                yield err

@@ -3,19 +3,17 @@
 from __future__ import annotations
 
 import time
-from collections import deque
 from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
 
-from cobs import cobs
-
 from jamrig.protocol import contract
 from jamrig.protocol import messages as m
-from jamrig.protocol.frame import MAX_ENCODED, crc16, encode_frame
 from jamrig.sim.effects import Effects
+from jamrig.sim.link import SimLink
 from jamrig.sim.motion import Motion
 from jamrig.sim.params import RigParams
 from jamrig.sim.plant import GripTruth, Plant
+from jamrig.sim.telemetry import SimTelemetry
 
 FW_VERSION = (0, 1, 0)
 TICK_US = 1000
@@ -95,101 +93,36 @@ class SimFirmware:
         self._peak_pos = 0
         self.hb_armed = False
         self.last_command_wall = wall_clock()
-        self.event_seq = 0
-        self.stream_seq = 0
-        self.commands_executed = 0
-        self.frames_bad = 0
-        self._last_key: tuple[int, int, bytes] | None = None
-        self._last_reply = b""
-        self._post_reply: list[Callable[[], None]] = []
-        self._rx = bytearray()
-        self._rx_overflow = False
-        self.tx = bytearray()
-        self.wire = bytearray()
         self.baud = baud
-        self._bytes_per_tick = baud / 10.0 * TICK_S
-        self._credit = 0.0
-        self.ring: deque[tuple[int, m.Sample]] = deque()  # (counter, sample)
+        self.link = SimLink(baud, TICK_S, self._command_seen)
+        self.telemetry = SimTelemetry()
         self._grips_before = 0
-        self.sample_counter = 0
-        self.dropped = 0
-        self._sample_period_us = 0.0
-        self._next_sample_us = 0.0
         self._apply_config(self.config)
 
     # ===========================================================================================
-    # host -> device bytes
+    # host -> device bytes (sim/link.py), device -> host bytes
     def feed(self, data: bytes) -> None:
-        start = 0
-        while True:
-            end = data.find(0, start)
-            if end < 0:
-                self._rx_append(data[start:])
-                return
-            self._rx_append(data[start:end])
-            body = bytes(self._rx)
-            overflow = self._rx_overflow
-            self._rx.clear()
-            self._rx_overflow = False
-            if overflow:
-                self.frames_bad += 1
-            elif body:
-                self._on_frame(body)
-            start = end + 1
+        """Bytes from the host."""
+        self.link.feed(data, self._execute)
 
-    def _rx_append(self, chunk: bytes) -> None:
-        if self._rx_overflow or not chunk:
-            return
-        self._rx += chunk
-        if len(self._rx) > MAX_ENCODED:
-            self._rx.clear()
-            self._rx_overflow = True
+    @property
+    def wire(self) -> bytearray:
+        """What the UART has put on the line (the caller takes it away)."""
+        return self.link.wire
 
-    def _on_frame(self, body: bytes) -> None:
-        try:
-            raw = cobs.decode(body)
-        except cobs.DecodeError:
-            self.frames_bad += 1
-            return
-        if len(raw) < m.HEADER_BYTES + m.CRC_BYTES or crc16(raw[:-2]) != int.from_bytes(raw[-2:], "little"):
-            self.frames_bad += 1
-            return
-        version, msg_id, seq = raw[0], raw[1], raw[2]
-        cls = m.MESSAGES.get(msg_id)
-        if version != m.PROTOCOL_VERSION or cls is None:
-            self.frames_bad += 1
-            return
-        self.last_command_wall = self.wall_clock()  # every decoded command restarts the watchdog
-        key = (seq, msg_id, raw[-2:])
-        if key == self._last_key:
-            self.tx += self._last_reply
-            return
-        if cls.DIRECTION != "host_to_device":
-            self._send_reply(m.Nak(command_id=msg_id, error=m.NakCode.UNKNOWN_COMMAND), seq)
-            return
-        try:
-            msg = cls.unpack_payload(raw[m.HEADER_BYTES:-2])
-        except m.LengthError:
-            self._send_reply(m.Nak(command_id=msg_id, error=m.NakCode.BAD_LENGTH), seq)
-            return
-        reply = self._execute(msg)
-        frame = self._send_reply(reply, seq)
-        if not isinstance(reply, m.Nak):
-            self._last_key = key
-            self._last_reply = frame
-            self.commands_executed += 1
-        for action in self._post_reply:
-            action()
-        self._post_reply.clear()
+    @property
+    def frames_bad(self) -> int:
+        return self.link.frames_bad
 
-    def _send_reply(self, reply: m.Message, seq: int) -> bytes:
-        frame = encode_frame(reply, seq)
-        self.tx += frame
-        return frame
+    @property
+    def dropped(self) -> int:
+        return self.telemetry.dropped
+
+    def _command_seen(self) -> None:
+        self.last_command_wall = self.wall_clock()
 
     def _emit(self, event: m.Message) -> None:
-        self.tx += encode_frame(event, self.event_seq)
-        self.event_seq = (self.event_seq + 1) & 0xFF
+        self.link.event(event)
 
     # ===========================================================================================
     # commands
@@ -263,7 +196,7 @@ class SimFirmware:
             if self.state != m.State.FAULTED:
                 self.state = m.State.IDLE
             if self.cycle is not None:
-                self._post_reply.append(lambda: self._end_cycle(m.CycleStatus.ABORTED, F.ABORTED, running))
+                self.link.after_reply.append(lambda: self._end_cycle(m.CycleStatus.ABORTED, F.ABORTED, running))
             self.phase = m.Phase.IDLE
             return ack
         if isinstance(msg, m.ClearFault):
@@ -278,8 +211,7 @@ class SimFirmware:
     def _apply_config(self, c: m.DeviceConfig) -> None:
         self.config = c
         self.plant.set_hx711_rate(c.hx711_rate_hz)
-        self._sample_period_us = 1e6 / c.sample_rate_hz if c.sample_rate_hz > 0 else 0.0
-        self._next_sample_us = float(self.t_us) + self._sample_period_us
+        self.telemetry.configure(c.sample_rate_hz, self.t_us)
 
     def _um_to_steps(self, um: int) -> int:
         return round(um * self.config.steps_per_mm / 1000)
@@ -294,7 +226,7 @@ class SimFirmware:
     def status(self) -> m.Status:
         return m.Status(state=self.state, phase=self.phase, fault=self.fault, flags=self.flags(),
                         position_steps=self.position_steps, vacuum_pa=self.vacuum_pa, load_counts=self.load_counts,
-                        uptime_ms=(self.t_us // 1000) & 0xFFFFFFFF, commands_executed=self.commands_executed,
+                        uptime_ms=(self.t_us // 1000) & 0xFFFFFFFF, commands_executed=self.link.commands_executed,
                         samples_dropped=self.dropped, frames_bad=self.frames_bad & 0xFFFF)
 
     def flags(self) -> int:
@@ -415,20 +347,15 @@ class SimFirmware:
             self._check_faults()
         if self.phase == m.Phase.LIFT and self.cycle is not None:
             self._track_peak()
-        if self._sample_period_us and self.t_us >= self._next_sample_us:
-            self._take_sample()
-        if self.ring:
-            self._maybe_send_samples()
-        if self.tx:
-            self._credit += self._bytes_per_tick
-            n = int(self._credit)
-            if n:
-                n = min(n, len(self.tx))
-                self.wire += self.tx[:n]
-                del self.tx[:n]
-                self._credit -= n
-        else:
-            self._credit = 0.0
+        if self.telemetry.due(self.t_us):
+            self.telemetry.push(m.Sample(
+                t_us=self.t_us & 0xFFFFFFFF, position_steps=_i32(self.position_steps), vacuum_pa=_i32(self.vacuum_pa),
+                load_counts=_i32(self.load_counts), phase=self.phase, flags=self.flags()))
+        if self.telemetry.ring and len(self.link.tx) <= TX_ROOM:
+            batch = self.telemetry.batch(self.t_us)
+            if batch is not None:
+                self.link.stream(batch)
+        self.link.uart_tick()
 
     def _track_peak(self) -> None:
         if self._peak_counts is None or self.load_counts > self._peak_counts:
@@ -441,36 +368,6 @@ class SimFirmware:
             tr.vacuum_at_peak_kpa = self.plant.vacuum_kpa
         if self._new_conv and f > tr.peak_force_sampled_n:
             tr.peak_force_sampled_n = f
-
-    # ===========================================================================================
-    # telemetry
-    def _take_sample(self) -> None:
-        self._next_sample_us += self._sample_period_us
-        if self.t_us >= self._next_sample_us:  # never queue a backlog of sample times
-            self._next_sample_us = self.t_us + self._sample_period_us
-        if len(self.ring) < D.sample_ring:
-            self.ring.append((self.sample_counter, m.Sample(
-                t_us=self.t_us & 0xFFFFFFFF, position_steps=_i32(self.position_steps), vacuum_pa=_i32(self.vacuum_pa),
-                load_counts=_i32(self.load_counts), phase=self.phase, flags=self.flags())))
-        else:
-            self.dropped += 1
-        self.sample_counter = (self.sample_counter + 1) & 0xFFFFFFFF
-
-    def _maybe_send_samples(self) -> None:
-        ring = self.ring
-        if len(self.tx) > TX_ROOM:
-            return
-        first, oldest = ring[0]
-        if len(ring) < D.samples_per_frame and (self.t_us - oldest.t_us) & 0xFFFFFFFF < D.sample_flush_ms * 1000:
-            return
-        batch = [ring.popleft()[1]]
-        expect = (first + 1) & 0xFFFFFFFF
-        while ring and len(batch) < D.samples_per_frame and ring[0][0] == expect:  # consecutive counters only
-            batch.append(ring.popleft()[1])
-            expect = (expect + 1) & 0xFFFFFFFF
-        self.tx += encode_frame(m.Samples(first_counter=first, dropped_total=self.dropped, samples=tuple(batch)),
-                                self.stream_seq)
-        self.stream_seq = (self.stream_seq + 1) & 0xFF
 
     # ===========================================================================================
     # tasks (generators: one `yield` per control tick)
