@@ -208,3 +208,25 @@ def test_campaign_checked_against_the_device_limits_before_anything_moves(tmp_pa
     with pytest.raises(CampaignError, match=r"sample_rate_hz = 900: above the device's maximum"):
         run_campaign(c, out, backend="sim")
     assert not out.exists()
+
+
+def test_each_cycle_records_what_it_ran_with(tmp_path: Path) -> None:
+    """The RUN_CYCLE parameters actually sent (a per-cycle override included) and the device each cycle ran on."""
+    from jamrig.campaign.session import CycleOptions
+    from jamrig.protocol import contract
+    from jamrig.protocol import messages as m
+
+    camp = parse_campaign(quick(setpoints="[20.0]", repeats=1))
+    out = tmp_path / "scripted.h5"
+    with Session.connect("sim", camp, seed=3) as s:
+        s.open_recording(out)
+        s.run_cycle(20.0)
+        s.run_cycle(30.0, options=CycleOptions(settle_s=0.25, conditioning=False))
+    rec = read_recording(out, traces=False)
+    first, second = rec.cycles
+    assert contract.physical(m.CycleParams(**first.cycle_params), "settle_ms") == camp.vacuum.settle_s
+    assert second.cycle_params["settle_ms"] == 250 and second.cycle_params["conditioning_pulses"] == 0
+    assert second.cycle_params["target_vacuum_pa"] == 30000
+    for c in rec.cycles:
+        assert c.ran_on == {"backend": "sim", "device_kind": "simulated", "firmware_version": "0.1.0",
+                            "schema_hash": f"0x{m.SCHEMA_HASH:08X}"}

@@ -223,14 +223,14 @@ class Session:
             elif isinstance(exc, LinkError):
                 exc = CycleInterrupted("interrupted", f"link lost: {exc}")
             self.device.safe_state()
-            cycle = self._make_cycle(raw, index, setpoint_kpa, repeat, started, exc.status, exc.fault)
+            cycle = self._make_cycle(raw, index, setpoint_kpa, repeat, started, exc.status, exc.fault, params)
             if self.writer is not None:
                 self.writer.add_cycle(cycle, self.link.stats.snapshot(),
                                       [{"kind": "cycle_" + exc.status, "time": now_iso(), "plan_index": index,
                                         "reason": exc.reason}])
             exc.cycle = cycle  # type: ignore[attr-defined]
             raise exc from None
-        cycle = self._make_cycle(raw, index, setpoint_kpa, repeat, started, "complete", "none")
+        cycle = self._make_cycle(raw, index, setpoint_kpa, repeat, started, "complete", "none", params)
         if self.writer is not None:
             self.writer.add_cycle(cycle, self.link.stats.snapshot())
         return cycle
@@ -254,14 +254,14 @@ class Session:
             self.on_rows(rows)
 
     def _make_cycle(self, raw: RawCycle, index: int, setpoint_kpa: float, repeat: int, started: str,
-                    status: str, fault: str) -> CycleData:
+                    status: str, fault: str, params: m.CycleParams) -> CycleData:
         from jamrig_analysis.peaks import extract_peak
 
         t0 = raw.t0_us if raw.t0_us is not None else (raw.rows[0][1] if raw.rows else 0)
         traces = to_physical(raw.rows, t0, self.calib)
         cycle = CycleData(plan_index=index, setpoint_kpa=setpoint_kpa, repeat=repeat, status=status,
                           started=started, fault=fault, samples_lost=raw.samples_lost, traces=traces,
-                          events=raw.events)
+                          events=raw.events, cycle_params=asdict(params), ran_on=self.ran_on())
         if raw.result is not None:
             cycle.firmware_peak_force_n = raw.result.peak_counts / self.calib.load_counts_per_n
         if status == "complete" and np.any(traces["phase"] == m.Phase.LIFT):
@@ -270,6 +270,16 @@ class Session:
             cycle.peak_position_mm = peak.peak_position_mm
             cycle.release_displacement_mm = peak.release_displacement_mm
         return cycle
+
+    def ran_on(self) -> dict[str, str]:
+        """What a cycle runs on: the backend and the device's own identity from its handshake."""
+        info = self.info
+        return {
+            "backend": self.backend.name,
+            "device_kind": info.device_kind if info is not None else "",
+            "firmware_version": info.firmware_version if info is not None else "",
+            "schema_hash": f"0x{info.schema_hash:08X}" if info is not None else "",
+        }
 
     # ------------------------------------------------------------------ shutdown
 

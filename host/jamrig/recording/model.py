@@ -58,6 +58,8 @@ class CycleData:
     samples_lost: int = 0
     traces: dict[str, np.ndarray] = field(default_factory=dict)
     events: list[dict] = field(default_factory=list)
+    cycle_params: dict[str, int] = field(default_factory=dict)  # the RUN_CYCLE parameters sent (wire units)
+    ran_on: dict[str, str] = field(default_factory=dict)  # backend, device_kind, firmware_version, schema_hash
 
     def __post_init__(self) -> None:
         for name, (dtype, _) in TRACE_COLUMNS.items():

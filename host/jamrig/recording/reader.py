@@ -124,4 +124,17 @@ def _read_cycle(g: h5py.Group, traces: bool) -> CycleData:
         firmware_peak_force_n=float(a.get("firmware_peak_force_n", nan)),
         samples_lost=int(a.get("samples_lost", 0)), traces=data,
         events=_lines(_text(g["events"])) if "events" in g else [],
+        cycle_params=_json_attr(a, "cycle_params"), ran_on=_json_attr(a, "ran_on"),
     )
+
+
+def _json_attr(a: h5py.AttributeManager, name: str) -> dict:
+    """A JSON-object attribute; {} when a file (an older one, another tool's) lacks it or it is not an object."""
+    raw = a.get(name)
+    if raw is None:
+        return {}
+    try:
+        value = json.loads(raw.decode() if isinstance(raw, bytes) else str(raw))
+    except ValueError:
+        return {}
+    return value if isinstance(value, dict) else {}

@@ -94,6 +94,8 @@ class RecordingWriter:
                 "release_displacement_mm": float(cycle.release_displacement_mm),
                 "firmware_peak_force_n": float(cycle.firmware_peak_force_n),
                 "samples_lost": int(cycle.samples_lost),
+                "cycle_params": json.dumps(cycle.cycle_params, sort_keys=True),
+                "ran_on": json.dumps(cycle.ran_on, sort_keys=True),
             }
             for k, v in attrs.items():
                 g.attrs[k] = v
