@@ -15,7 +15,7 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 def _cmd_run(a: argparse.Namespace) -> int:
     from jamrig.campaign import CampaignError, load_campaign
     from jamrig.campaign.control import RunControl, sigint_control
-    from jamrig.campaign.runner import run_campaign
+    from jamrig.campaign.runner import ResumeError, remaining, run_campaign
     from jamrig.progress import TerminalProgress
     from jamrig.recording import read_recording
 
@@ -24,6 +24,10 @@ def _cmd_run(a: argparse.Namespace) -> int:
         rec = read_recording(out, traces=False)
         total = len(rec.plan)
         campaign = None
+        if remaining(out) == 0:
+            print(f"jamrig run: {out} is complete ({total} cycles, ended {rec.ended!r}): nothing to resume; "
+                  "the rig was not contacted")
+            return 0
     else:
         if not a.campaign or not a.out:
             print("jamrig run: give CAMPAIGN.toml and --out FILE.h5 (or --resume FILE.h5)", file=sys.stderr)
@@ -49,7 +53,11 @@ def _cmd_run(a: argparse.Namespace) -> int:
     with sigint_control(control, notify):
         try:
             result = run_campaign(campaign, out, backend=a.backend, port=a.port, baudrate=a.baud,
-                                  resume=bool(a.resume), control=control, on_progress=bar, seed=a.seed)
+                                  resume=bool(a.resume), switch_backend=a.switch_backend, control=control,
+                                  on_progress=bar, seed=a.seed)
+        except ResumeError as exc:
+            print(f"jamrig run: {exc}", file=sys.stderr)
+            return 2
         finally:
             bar.close()
     _print_summary(result)
@@ -227,12 +235,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"jamrig {__version__}")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    def backend_args(sp: argparse.ArgumentParser) -> None:
-        sp.add_argument("--backend", choices=list(BACKENDS), default="sim",
+    def backend_args(sp: argparse.ArgumentParser, resumable: bool = False) -> None:
+        sp.add_argument("--backend", choices=list(BACKENDS), default=None if resumable else "sim",
                         help="sim: simulated rig over a pty; serial: a real device on --port; "
-                             "hil: the real firmware in simavr against the simulated rig's physics")
-        sp.add_argument("--port", help="serial port (e.g. /dev/ttyACM0) or pyserial URL")
-        sp.add_argument("--baud", type=int, default=115200, help="baud rate (default 115200)")
+                             "hil: the real firmware in simavr against the simulated rig's physics"
+                             + (" (default sim; on --resume the recording's own)" if resumable else " (default sim)"))
+        sp.add_argument("--port", help="serial port (e.g. /dev/ttyACM0) or pyserial URL"
+                        + (" (on --resume the recording's own)" if resumable else ""))
+        sp.add_argument("--baud", type=int, default=None if resumable else 115200,
+                        help="baud rate (default 115200" + ("; on --resume the recording's)" if resumable else ")"))
 
     r = sub.add_parser("run", help="run a campaign into a recording (or --resume one)")
     r.add_argument("campaign", nargs="?", help="campaign TOML file")
@@ -241,7 +252,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "incomplete cycle")
     r.add_argument("--seed", type=int, default=0, help="simulated rig's random seed")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
-    backend_args(r)
+    r.add_argument("--switch-backend", action="store_true",
+                   help="with --resume: continue on another backend or device than the recording's (each cycle "
+                   "records the device it ran on)")
+    backend_args(r, resumable=True)
     r.set_defaults(func=_cmd_run)
 
     s = sub.add_parser("status", help="talk to a device and print its info and state")

@@ -140,3 +140,31 @@ def test_kill_9_leaves_a_valid_file_with_every_completed_cycle(tmp_path: Path, d
     assert len(rec.cycles) <= (max(reported) if reported else 0) + 1  # at most the one being renamed
     for c in rec.cycles:
         assert c.n_samples == 5000 and float(c.traces["force_n"][0]) == c.repeat
+
+
+def test_a_damaged_run_events_line_does_not_make_the_recording_unreadable(tmp_path: Path) -> None:
+    path = tmp_path / "r.h5"
+    w = RecordingWriter(path)
+    w.create(meta())
+    w.add_cycle(cycle(1), run_events=[{"kind": "start"}])
+    with h5py.File(path, "r+") as f:
+        text = f["run_events"][()].decode()
+        del f["run_events"]
+        f.create_dataset("run_events", data=text + "\nnot json{\n[1, 2]\n", dtype=h5py.string_dtype())
+    rec = read_recording(path)
+    kinds = [e["kind"] for e in rec.run_events]
+    assert kinds.count("unreadable") == 2 and "start" in kinds
+    assert len(rec.cycles) == 1
+
+
+def test_link_counters_add_up_over_the_runs_of_a_file(tmp_path: Path) -> None:
+    path = tmp_path / "r.h5"
+    w = RecordingWriter(path)
+    w.create(meta(), {"frames_ok": 10, "crc_errors": 2407})
+    w.finish("interrupted: x", {"frames_ok": 12, "crc_errors": 2407})
+    again = RecordingWriter(path)
+    again.continue_run()
+    again.add_cycle(cycle(1), {"frames_ok": 5, "crc_errors": 0})
+    rec = read_recording(path)
+    assert rec.link["crc_errors"] == 2407 and rec.link["frames_ok"] == 17
+    assert rec.link_runs == [{"frames_ok": 12, "crc_errors": 2407}, {"frames_ok": 5, "crc_errors": 0}]

@@ -230,3 +230,69 @@ def test_each_cycle_records_what_it_ran_with(tmp_path: Path) -> None:
     for c in rec.cycles:
         assert c.ran_on == {"backend": "sim", "device_kind": "simulated", "firmware_version": "0.1.0",
                             "schema_hash": f"0x{m.SCHEMA_HASH:08X}"}
+
+
+def _interrupted_recording(tmp_path: Path, name: str = "run.h5") -> Path:
+    """A recording stopped after its first cycle (Ctrl-C semantics), on the simulated rig."""
+    out = tmp_path / name
+    control = RunControl()
+
+    def on_progress(p: object) -> None:
+        if getattr(p, "done", 0) >= 1:
+            control.request_stop()
+
+    result = run_campaign(parse_campaign(quick()), out, backend="sim", control=control, on_progress=on_progress)
+    assert result.ended == "stopped"
+    return out
+
+
+def _pretend_recorded_on(path: Path, backend: str, port: str) -> None:
+    import h5py
+
+    with h5py.File(path, "r+") as f:
+        f.attrs["backend"] = backend
+        f.attrs["port"] = port
+
+
+def test_resume_reconnects_to_the_recorded_backend_and_refuses_another(tmp_path: Path) -> None:
+    import serial
+
+    from jamrig.campaign.runner import ResumeError
+
+    out = _interrupted_recording(tmp_path)
+    _pretend_recorded_on(out, "serial", str(tmp_path / "no-such-port"))
+    before = read_recording(out, traces=False)
+    # no backend named: the recorded serial port is what it tries, never the simulated rig
+    with pytest.raises(serial.SerialException) as err:
+        run_campaign(None, out, resume=True)
+    assert "no-such-port" in str(err.value)
+    # another backend named: refused, and the file is as it was
+    with pytest.raises(ResumeError, match="--switch-backend"):
+        run_campaign(None, out, backend="sim", resume=True)
+    after = read_recording(out, traces=False)
+    assert len(after.cycles) == len(before.cycles) and after.ended == before.ended
+    # named and acknowledged: it continues, and each new cycle says what it ran on
+    done = run_campaign(None, out, backend="sim", resume=True, switch_backend=True)
+    assert done.ended == "complete"
+    rec = read_recording(out, traces=False)
+    assert {c.ran_on["backend"] for c in rec.cycles} == {"sim"}
+
+
+def test_resume_sums_the_link_counters_and_keeps_each_run(tmp_path: Path) -> None:
+    out = _interrupted_recording(tmp_path)
+    first = read_recording(out, traces=False)
+    assert len(first.link_runs) == 1 and first.link["frames_ok"] > 0
+    run_campaign(None, out, resume=True)
+    rec = read_recording(out, traces=False)
+    assert len(rec.link_runs) == 2
+    for key in ("frames_ok", "crc_errors", "retransmits"):
+        assert rec.link[key] == sum(r[key] for r in rec.link_runs)
+    assert rec.link_runs[0] == first.link_runs[0] and rec.link["frames_ok"] > first.link["frames_ok"]
+
+
+def test_resuming_a_complete_recording_does_not_contact_the_rig(tmp_path: Path) -> None:
+    out = tmp_path / "done.h5"
+    assert run_campaign(parse_campaign(quick("[20.0]", 1)), out, backend="sim").ended == "complete"
+    _pretend_recorded_on(out, "serial", str(tmp_path / "no-such-port"))  # a connection attempt would fail
+    again = run_campaign(None, out, resume=True)
+    assert again.ended == "complete" and again.cycles == []

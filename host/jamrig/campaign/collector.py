@@ -123,20 +123,33 @@ class CycleCollector:
                 raw.result_lost = True
                 raw.events.append({"kind": "cycle_result_lost", "state": int(st.state)})
                 if st.state == m.State.FAULTED:
-                    fault = m.FaultCode(st.fault).name.lower()
+                    fault = self._code_name(m.FaultCode, st.fault, "STATUS.fault")
                     raise CycleInterrupted("faulted", f"device fault: {fault}", fault)
                 if abort_sent_s is not None:
                     raise CycleInterrupted("aborted", "cycle aborted", "aborted")
                 return raw
             if raw.result is not None:
-                status = m.CycleStatus(raw.result.status)
+                try:
+                    status = m.CycleStatus(raw.result.status)
+                except ValueError:
+                    self.link.stats.add(protocol_errors=1)
+                    raise CycleInterrupted("interrupted", f"protocol error: CYCLE_RESULT status {raw.result.status} "
+                                           "is not a cycle status of this schema") from None
                 if status == m.CycleStatus.COMPLETE:
                     self._tail(raw)
                     return raw
-                fault = m.FaultCode(raw.result.fault).name.lower()
+                fault = self._code_name(m.FaultCode, raw.result.fault, "CYCLE_RESULT.fault")
                 if status == m.CycleStatus.ABORTED:
                     raise CycleInterrupted("aborted", "cycle aborted", fault)
                 raise CycleInterrupted("faulted", f"device fault: {fault}", fault)
+
+    def _code_name(self, enum: type, value: int, where: str) -> str:
+        """The enum name of a device value; an undefined one is a counted protocol error, named by its number."""
+        try:
+            return str(enum(value).name.lower())
+        except ValueError:
+            self.link.stats.add(protocol_errors=1)
+            return f"unknown_{where.lower().replace('.', '_')}_{value}"
 
     def _tail(self, raw: RawCycle) -> None:
         """The samples taken before CYCLE_RESULT that leave after it (events go first on the line): collected

@@ -192,6 +192,7 @@ class Session:
             backend=self.backend.name, campaign_toml=self.campaign.source_text, campaign_name=self.campaign.name,
             order_seed=order_seed, calibration=json.dumps(asdict(self.config)),
             plan=json.dumps(plan_to_json(plan)),
+            port=self.backend.url if self.backend.name == "serial" else "", baudrate=self.backend.baudrate,
         )
 
     # ------------------------------------------------------------------ cycles

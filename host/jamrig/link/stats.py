@@ -26,6 +26,7 @@ class LinkStats:
     device_dropped: int = 0  # samples the device reported it had to discard
     events: int = 0
     events_lost: int = 0
+    protocol_errors: int = 0  # a frame that decodes but carries a value the schema does not define
     rtt_s: float = 0.0
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
 

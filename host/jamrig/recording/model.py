@@ -39,6 +39,8 @@ class RunMeta:
     calibration: str  # JSON
     plan: str  # JSON
     ended: str = "running"
+    port: str = ""  # the serial port of --backend serial (empty for the simulated backends)
+    baudrate: int = 115200
 
 
 @dataclass

@@ -28,8 +28,9 @@ class Recording:
     path: Path
     attrs: dict[str, object]
     cycles: list[CycleData]
-    link: dict[str, float] = field(default_factory=dict)
+    link: dict[str, float] = field(default_factory=dict)  # summed over the run and its resumed runs
     run_events: list[dict] = field(default_factory=list)
+    link_runs: list[dict] = field(default_factory=list)  # each run's own link counters, first run first
 
     @property
     def plan(self) -> list[dict]:
@@ -71,7 +72,18 @@ def _text(ds: h5py.Dataset) -> str:
 
 
 def _lines(text: str) -> list[dict]:
-    return [json.loads(line) for line in text.splitlines() if line.strip()]
+    """JSON-lines records; a line that is not a JSON object is kept as {"kind": "unreadable", ...} (a damaged
+    line must not make the whole recording unreadable)."""
+    out: list[dict] = []
+    for n, line in enumerate(text.splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            value = json.loads(line)
+        except ValueError:
+            value = None
+        out.append(value if isinstance(value, dict) else {"kind": "unreadable", "line": n, "text": line[:200]})
+    return out
 
 
 def read_recording(path: str | Path, traces: bool = True) -> Recording:
@@ -95,10 +107,15 @@ def read_recording(path: str | Path, traces: bool = True) -> Recording:
                 cycles.append(_read_cycle(f["cycles"][name], traces))
             except (KeyError, ValueError) as exc:
                 raise RecordingError(f"{p}: /cycles/{name}: {exc}") from None
-        link = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in f["link"].attrs.items()} \
-            if "link" in f else {}
+        link_attrs = dict(f["link"].attrs) if "link" in f else {}
+        runs_text = link_attrs.pop("runs", None)
+        link = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in link_attrs.items()}
+        try:
+            link_runs = [dict(r) for r in json.loads(runs_text)] if runs_text is not None else [dict(link)]
+        except (ValueError, TypeError):
+            link_runs = [dict(link)]
         run_events = _lines(_text(f["run_events"])) if "run_events" in f else []
-    return Recording(p, attrs, cycles, link, run_events)
+    return Recording(p, attrs, cycles, link, run_events, link_runs)
 
 
 def _read_cycle(g: h5py.Group, traces: bool) -> CycleData:

@@ -42,6 +42,27 @@ class RecordingWriter:
         self.tmp = self.path.with_name(self.path.name + ".tmp")
         self.journal_path = self.path.with_name(self.path.name + ".journal")
         self._journal: object | None = None
+        self._earlier_runs: list[dict[str, float]] = []  # /link counters of the runs before this one
+
+    def continue_run(self) -> None:
+        """Appending to an existing file (resume): this run's link counters add to those of the earlier runs."""
+        with h5py.File(self.path, "r") as f:
+            link = f.get("link")
+            if link is None:
+                return
+            runs = link.attrs.get("runs")
+            if runs is not None:
+                self._earlier_runs = [dict(r) for r in json.loads(runs)]
+            else:  # a file from before per-run counters: what it holds is its one run so far
+                self._earlier_runs = [{k: float(v) for k, v in link.attrs.items()}]
+
+    def _set_link(self, f: h5py.File, stats: dict[str, float]) -> None:
+        """`/link`: each counter summed over this run and the earlier ones; `runs` keeps every run's own."""
+        link = f.require_group("link")
+        runs = [*self._earlier_runs, dict(stats)]
+        for key in {k for r in runs for k in r}:
+            link.attrs[key] = sum(r.get(key, 0) for r in runs)
+        link.attrs["runs"] = json.dumps(runs, sort_keys=True)
 
     # ------------------------------------------------------------------ creation
 
@@ -56,7 +77,7 @@ class RecordingWriter:
             f.create_group("cycles")
             f.create_group("link")
             _write_lines(f, "run_events", [])
-            _set_link(f, link_stats or {})
+            self._set_link(f, link_stats or {})
         self._commit()
 
     @contextlib.contextmanager
@@ -105,7 +126,7 @@ class RecordingWriter:
                 ds.attrs["unit"] = unit
             _write_lines(g, "events", cycle.events)
             if link_stats is not None:
-                _set_link(f, link_stats)
+                self._set_link(f, link_stats)
             if run_events:
                 _append_lines(f, "run_events", run_events)
         self.discard_journal()
@@ -116,7 +137,7 @@ class RecordingWriter:
         with self._update() as f:
             f.attrs["ended"] = ended
             if link_stats is not None:
-                _set_link(f, link_stats)
+                self._set_link(f, link_stats)
             if run_events:
                 _append_lines(f, "run_events", run_events)
 
@@ -181,7 +202,3 @@ def _append_lines(g: h5py.Group, name: str, items: list[dict]) -> None:
     g.create_dataset(name, data="\n".join(lines), dtype=h5py.string_dtype())
 
 
-def _set_link(f: h5py.File, stats: dict[str, float]) -> None:
-    link = f.require_group("link")
-    for key, value in stats.items():
-        link.attrs[key] = value
