@@ -219,7 +219,7 @@ def test_meshes() -> None:
     for a, b, c in bottom:  # nothing covers the hole
         cx, cy = (a[0] + b[0] + c[0]) / 3, (a[1] + b[1] + c[1]) / 3
         assert not (abs(cx) < 0.01 and abs(cy) < 0.01)
-    texts = mesh_texts(build_model(parse_campaign('name = "m"\n'), CI))
+    texts = mesh_texts(build_model(parse_campaign('name = "m"\n', require_plan=False), CI))
     assert set(texts) == {"bottom.stl", "cube.stl", "plate.stl"} and texts["cube.stl"].count("facet normal") == 12
 
 
@@ -236,7 +236,7 @@ def test_run_dem_refuses_before_running_anything(tmp_path: Path) -> None:
     from jamrig.dem import run_dem
 
     campaign = tmp_path / "c.toml"
-    campaign.write_text('name = "c"\n')
+    campaign.write_text('name = "c"\n[pressures]\nsetpoints_kpa = [20]\nrepeats = 1\n')
     existing = tmp_path / "old.h5"
     existing.write_bytes(b"keep")
     with pytest.raises(FileExistsError, match=r"old\.h5 exists"):

@@ -33,7 +33,7 @@ def test_paper_campaigns_span_0_to_85_kpa_with_9_repeats() -> None:
 
 
 def test_defaults_follow_the_paper() -> None:
-    c = parse_campaign('name = "x"\n')
+    c = parse_campaign('name = "x"\n', require_plan=False)
     assert c.pressures.repeats == 9
     assert (c.vacuum.conditioning_pulses, c.vacuum.conditioning_kpa) == (2, 40.0)
 
@@ -65,11 +65,13 @@ def test_each_bad_value_names_key_value_and_range(table: str, key: str, value: s
 
 def test_all_errors_are_reported_at_once() -> None:
     errs = errors_of('name = "x"\nbogus = 1\n[pressures]\nrepeats = 0\n[motion]\nlift_speed_mm_s = -1\n')
-    assert len(errs) == 3
+    assert len(errs) == 4, errs
+    assert [e.split(":")[0].split(" ")[0] for e in errs] == ["bogus", "pressures.setpoints_kpa", "pressures.repeats",
+                                                             "motion.lift_speed_mm_s"]
 
 
 def test_over_limit_vacuum_refused_against_the_device_limit() -> None:
-    text = 'name = "x"\n[pressures]\nsetpoints_kpa = [60]\n'
+    text = 'name = "x"\n[pressures]\nsetpoints_kpa = [60]\nrepeats = 1\n'
     assert parse_campaign(text).pressures.setpoints_kpa == (60.0,)
     errs = errors_of(text, device_max_vacuum_kpa=50.0)
     assert any("above the device maximum of 50 kPa" in e for e in errs)
@@ -98,3 +100,56 @@ def test_plan_as_written_and_random_with_recorded_seed() -> None:
     assert s1 >= 0 and p1 == p2
     assert sorted((p.setpoint_kpa, p.repeat) for p in p1) == sorted((p.setpoint_kpa, p.repeat) for p in plan)
     assert [p.index for p in p1] == list(range(1, 10))
+
+
+PLAN = 'name = "x"\n[pressures]\nsetpoints_kpa = [20]\nrepeats = 2\n'
+
+
+def test_a_campaign_must_say_its_setpoints_and_repeats() -> None:
+    errs = errors_of('name = "x"\n[pressures]\nsetpoints_kpa = [20]\n')
+    assert errs == ["pressures.repeats: missing (a campaign must say it; see examples/smoke.toml)"]
+    errs = errors_of('name = "x"\n')
+    assert {e.split(":")[0] for e in errs} == {"pressures.setpoints_kpa", "pressures.repeats"}
+    assert parse_campaign(PLAN).n_cycles == 2
+
+
+@pytest.mark.parametrize(
+    ("snippet", "needle"),
+    [
+        ("[rig]\nroughness_rms_um = 0.001\n", "rig.roughness_rms_um = 0.001: out of range, allowed 0.002 to 10"),
+        ("[rig]\nroughness_rms_um = 0.0\n", "rig.roughness_rms_um = 0.0: out of range"),
+        ("[acquisition]\nheartbeat_timeout_s = 0\n", "acquisition.heartbeat_timeout_s = 0: out of range, allowed 0.5"),
+        ("[calibration]\nload_counts_per_n = 0\n", "calibration.load_counts_per_n = 0: converts counts to newtons"),
+        ("[calibration]\nload_counts_per_n = -12\n", "calibration.load_counts_per_n = -12: converts counts"),
+    ],
+)
+def test_values_that_would_run_but_make_nonsense_are_refused(snippet: str, needle: str) -> None:
+    errs = errors_of(PLAN + snippet)
+    assert any(needle in e for e in errs), errs
+
+
+def test_a_negative_calibration_is_allowed() -> None:
+    c = parse_campaign(PLAN + "[calibration]\nload_counts_per_n = -2000\n")
+    assert c.calibration.load_counts_per_n == -2000
+
+
+def test_a_campaign_of_more_cycles_than_the_rig_could_run_is_refused() -> None:
+    setpoints = ", ".join(str(x) for x in range(0, 84))
+    errs = errors_of(f'name = "x"\n[pressures]\nsetpoints_kpa = [{setpoints}]\nrepeats = 200\n')
+    assert any("84 setpoints x 200 repeats = 16800 cycles, allowed at most 10000" in e for e in errs), errs
+
+
+def test_a_binary_or_huge_file_is_refused_with_a_clear_message(tmp_path: Path) -> None:
+    binary = tmp_path / "recording.h5"
+    binary.write_bytes(b"\x89HDF\r\n\x1a\n" + bytes(range(256)))
+    with pytest.raises(CampaignError) as info:
+        load_campaign(binary)
+    assert "not a text (UTF-8) file: byte 0 is 0x89" in info.value.errors[0]
+    huge = tmp_path / "huge.toml"
+    huge.write_text(PLAN + "# " + "x" * 2_000_000 + "\n")
+    with pytest.raises(CampaignError) as info:
+        load_campaign(huge)
+    assert "a campaign file is at most 1000000" in info.value.errors[0]
+    with pytest.raises(CampaignError) as info:
+        load_campaign(tmp_path / "absent.toml")
+    assert "cannot read" in info.value.errors[0]

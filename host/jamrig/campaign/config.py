@@ -11,6 +11,8 @@ from typing import Any
 from jamrig.protocol import contract
 
 DEVICE_MAX_VACUUM_KPA = contract.DEVICE.max_vacuum_pa / 1000.0  # the handshake may report a lower device limit
+ROUGHNESS_MIN_UM = 0.002  # below it the paper's mu_s = 2.012 RMS - 0.0026 is negative
+HEARTBEAT_MIN_S = 0.5
 
 
 class CampaignError(ValueError):
@@ -113,7 +115,7 @@ _SPEC: dict[str, list[tuple[str, str, float | None, float | None, str]]] = {
     "rig": [
         ("grain_type", "str", None, None, ""),
         ("grain_diameter_mm", "float", 0.1, 20.0, "mm"),
-        ("roughness_rms_um", "opt_float", 0.0, 10.0, "µm"),
+        ("roughness_rms_um", "opt_float", ROUGHNESS_MIN_UM, 10.0, "µm"),  # mu_s = 2.012 RMS - 0.0026 >= 0
         ("friction", "opt_float", 0.0, 5.0, ""),
         ("grain_mass_kg", "float", 0.001, 10.0, "kg"),
         ("bag_radius_mm", "float", 5.0, 200.0, "mm"),
@@ -144,7 +146,8 @@ _SPEC: dict[str, list[tuple[str, str, float | None, float | None, str]]] = {
     "acquisition": [
         ("sample_rate_hz", "int", 1, 10000, "Hz"),  # the wire limit; the device's INFO maximum is checked at connect
         ("hx711_rate_hz", "choice:10|80", None, None, "Hz"),
-        ("heartbeat_timeout_s", "float", 0.0, 60.0, "s"),
+        # the device's watchdog: without it a rig whose host died keeps pumping and lifting
+        ("heartbeat_timeout_s", "float", HEARTBEAT_MIN_S, 60.0, "s"),
     ],
     "calibration": [
         ("steps_per_mm", "int", 1, 10000, "step/mm"),
@@ -157,6 +160,11 @@ _SPEC: dict[str, list[tuple[str, str, float | None, float | None, str]]] = {
     ],
 }
 _TOP = {"name": "str", "operator": "str", "notes": "str"}
+# what a campaign that runs cannot sensibly default (a script that gives each cycle's setpoint needs none)
+_REQUIRED = {"pressures": ("setpoints_kpa", "repeats")}
+MAX_CAMPAIGN_BYTES = 1_000_000
+MAX_CYCLES = 10_000  # a campaign of 9 repeats x 8 setpoints is 72; this is days of rig time
+MIN_COUNTS_PER_N = 100  # an HX711 load cell reads at least this many counts per newton
 _CLASSES = {"rig": Rig, "pressures": Pressures, "motion": Motion, "vacuum": Vacuum,
             "acquisition": Acquisition, "calibration": Calibration}
 
@@ -212,8 +220,15 @@ def _check_value(where: str, value: Any, kind: str, lo: float | None, hi: float 
     return _check_number(where, value, kind, lo, hi, unit, errors)
 
 
-def parse_campaign(text: str, source: str = "<campaign>", device_max_vacuum_kpa: float | None = None) -> Campaign:
-    """Parses and validates campaign TOML text; raises CampaignError listing every problem."""
+def parse_campaign(text: str, source: str = "<campaign>", device_max_vacuum_kpa: float | None = None,
+                   require_plan: bool = True) -> Campaign:
+    """Parses and validates campaign TOML text; raises CampaignError listing every problem.
+
+    require_plan: the campaign must say its setpoints and repeats (False for a script that gives each cycle's
+    setpoint itself)."""
+    if len(text) > MAX_CAMPAIGN_BYTES:
+        raise CampaignError(source, [f"{len(text)} characters: a campaign file is at most {MAX_CAMPAIGN_BYTES} "
+                                     "(is this the right file?)"])
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -230,6 +245,11 @@ def parse_campaign(text: str, source: str = "<campaign>", device_max_vacuum_kpa:
         top[key] = _check_value(key, value, _TOP[key], None, None, "", errors)
     if "name" not in raw:
         errors.append("name: missing (a short campaign name is required)")
+    if require_plan:
+        for table, keys in _REQUIRED.items():
+            given = raw.get(table, {}) if isinstance(raw.get(table, {}), dict) else {}
+            errors += [f"{table}.{k}: missing (a campaign must say it; see examples/smoke.toml)" for k in keys
+                       if k not in given]
     tables: dict[str, Any] = {}
     for table, spec in _SPEC.items():
         given = raw.get(table, {})
@@ -281,6 +301,12 @@ def _cross_checks(t: dict[str, Any], device_max_vacuum_kpa: float | None) -> lis
         if mo.lift_speed_mm_s > mo.down_speed_mm_s:
             errors.append(f"motion.lift_speed_mm_s = {mo.lift_speed_mm_s:g}: the lift must be slower than "
                           f"the approach, allowed 0.01 to {mo.down_speed_mm_s:g} mm/s")
+    if pr is not None and len(pr.setpoints_kpa) * pr.repeats > MAX_CYCLES:
+        errors.append(f"pressures: {len(pr.setpoints_kpa)} setpoints x {pr.repeats} repeats = "
+                      f"{len(pr.setpoints_kpa) * pr.repeats} cycles, allowed at most {MAX_CYCLES}")
+    if cal is not None and abs(cal.load_counts_per_n) < MIN_COUNTS_PER_N:
+        errors.append(f"calibration.load_counts_per_n = {cal.load_counts_per_n}: converts counts to newtons, "
+                      f"allowed -10000000 to -{MIN_COUNTS_PER_N} or {MIN_COUNTS_PER_N} to 10000000 count/N")
     if rig is not None and mo is not None and rig.contact_depth_mm > mo.approach_travel_mm:
         errors.append(f"rig.contact_depth_mm = {rig.contact_depth_mm:g}: the bag never reaches the cube, "
                       f"allowed 0 to motion.approach_travel_mm = {mo.approach_travel_mm:g} mm")
@@ -290,7 +316,14 @@ def _cross_checks(t: dict[str, Any], device_max_vacuum_kpa: float | None) -> lis
 def load_campaign(path: str | Path, device_max_vacuum_kpa: float | None = None) -> Campaign:
     p = Path(path)
     try:
-        text = p.read_text()
+        size = p.stat().st_size
+        if size > MAX_CAMPAIGN_BYTES:
+            raise CampaignError(str(p), [f"{size} bytes: a campaign file is at most {MAX_CAMPAIGN_BYTES} "
+                                         "(is this the right file?)"])
+        text = p.read_bytes().decode("utf-8")
     except OSError as exc:
         raise CampaignError(str(p), [f"cannot read: {exc.strerror}"]) from None
+    except UnicodeDecodeError as exc:
+        raise CampaignError(str(p), [f"not a text (UTF-8) file: byte {exc.start} is 0x{exc.object[exc.start]:02X}; "
+                                     "a campaign is TOML text (see examples/smoke.toml)"]) from None
     return parse_campaign(text, str(p), device_max_vacuum_kpa)

@@ -136,7 +136,7 @@ def run_campaign(
     rec: Recording | None = None
     if resume:
         rec = read_recording(out, traces=False)
-        campaign = parse_campaign(str(rec.attrs["campaign_toml"]), f"{out}:campaign_toml")
+        campaign = parse_campaign(str(rec.attrs["campaign_toml"]), f"{out}:campaign_toml", require_plan=False)
         plan = [PlannedCycle(**p) for p in rec.plan]
         order_seed = int(rec.attrs.get("order_seed", -1))
         done_indices = rec.completed_plan_indices()

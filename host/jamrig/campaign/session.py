@@ -85,7 +85,7 @@ def check_device_limits(campaign: Campaign, info: DeviceInfo) -> None:
     where = f"campaign for this device ({info.device_kind} {info.firmware_version})"
     errors = []
     try:
-        parse_campaign(campaign.source_text, where, device_max_vacuum_kpa=info.max_vacuum_kpa)
+        parse_campaign(campaign.source_text, where, device_max_vacuum_kpa=info.max_vacuum_kpa, require_plan=False)
     except CampaignError as exc:
         errors += exc.errors
     if campaign.motion.approach_travel_mm > info.travel_mm:
@@ -129,7 +129,7 @@ class Session:
                 control: RunControl | None = None, link_faults: FaultSpec | None = None) -> Session:
         """Opens a backend, does the handshake and pushes the campaign's configuration."""
         if campaign is None:
-            campaign = parse_campaign(DEFAULT_CAMPAIGN)
+            campaign = parse_campaign(DEFAULT_CAMPAIGN, require_plan=False)
         elif not isinstance(campaign, Campaign):
             from jamrig.campaign.config import load_campaign
 
