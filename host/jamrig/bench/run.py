@@ -18,6 +18,7 @@ GROUPS = {
     "jamrig.bench.firmware_timing": "firmware in simavr, cycle-exact: step ISR, jitter, command latency, loop period",
     "jamrig.bench.link_efficiency": "firmware in simavr at 115200 and 1 Mbaud: link efficiency, lossless rate",
     "jamrig.bench.host_speed": "host link decode rate, CPU at line rate, HDF5 write rate",
+    "jamrig.bench.recording_cost": "recording: bytes written per cycle over a 72-cycle campaign at 4530 Hz",
     "jamrig.bench.sim_speed": "simulated rig speed on the smoke campaign",
     "jamrig.bench.analysis_speed": "peak extraction, reconcile, reconcile-bench",
     "jamrig.bench.gui_speed": "live view redraw rate at the maximum sample rate",

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import time
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -11,6 +14,7 @@ import numpy as np
 import pandas as pd
 
 from jamrig.recording.model import SCHEMA, TRACE_COLUMNS, CycleData
+from jamrig.recording.transaction import UnsafePath, recover, undo_path
 
 TRACE_CSV_COLUMNS = ["setpoint_kpa", "repeat", "t_s", "position_mm", "pressure_kpa", "force_n", "phase"]
 SUMMARY_CSV_COLUMNS = ["setpoint_kpa", "repeat", "peak_force_n"]
@@ -86,15 +90,71 @@ def _lines(text: str) -> list[dict]:
     return out
 
 
-def read_recording(path: str | Path, traces: bool = True) -> Recording:
+OPEN_WAIT_S = 10.0  # how long a reader waits for a writer's update to finish
+
+
+def check_self_contained(f: h5py.File, where: str) -> None:
+    """Refuses a file that would make a reader open other files: external links, soft links, datasets with
+    external storage and virtual datasets (a crafted file could pull any local file into an export)."""
+    todo: list[tuple[str, h5py.Group]] = [("", f)]
+    while todo:
+        prefix, g = todo.pop()
+        for name in g:
+            link = g.get(name, getlink=True)
+            full = f"{prefix}/{name}"
+            if isinstance(link, h5py.ExternalLink):
+                raise RecordingError(f"{where}: {full} is an external link to {link.filename}:{link.path}; a "
+                                     "recording holds all its data itself, so the file is refused")
+            if isinstance(link, h5py.SoftLink):
+                raise RecordingError(f"{where}: {full} is a soft link to {link.path}; refused (a recording has "
+                                     "none)")
+            obj = g[name]
+            if isinstance(obj, h5py.Group):
+                todo.append((full, obj))
+            elif isinstance(obj, h5py.Dataset):
+                if obj.external:
+                    files = ", ".join(str(e[0]) for e in obj.external)
+                    raise RecordingError(f"{where}: {full} keeps its data in other files ({files}); refused")
+                if obj.is_virtual:
+                    raise RecordingError(f"{where}: {full} is a virtual dataset mapping other files; refused")
+
+
+@contextlib.contextmanager
+def open_checked(path: str | Path) -> Iterator[h5py.File]:
+    """A recording opened for reading: an update cut short is rolled back first (transaction.py), a writer's
+    update in progress is waited for, and a file that reaches into other files is refused."""
     p = Path(path)
     if not p.exists():
         raise RecordingError(f"{p}: no such file")
-    try:
-        f = h5py.File(p, "r")
-    except OSError as exc:
-        raise RecordingError(f"{p}: not an HDF5 file ({exc})") from None
+    if undo_path(p).exists():
+        try:
+            recover(p)
+        except (PermissionError, UnsafePath) as exc:
+            raise RecordingError(f"{p}: an update was cut short ({undo_path(p).name} is there) and it cannot be "
+                                 f"rolled back here ({exc}); open it where it can be written, or run "
+                                 "jamrig run --resume on it") from None
+    deadline = time.monotonic() + OPEN_WAIT_S
+    while True:
+        try:
+            f = h5py.File(p, "r")
+            break
+        except BlockingIOError:
+            if time.monotonic() > deadline:
+                raise RecordingError(f"{p}: still being written after {OPEN_WAIT_S:g} s") from None
+            time.sleep(0.02)
+        except OSError as exc:
+            if "unable to lock file" in str(exc) and time.monotonic() < deadline:
+                time.sleep(0.02)
+                continue
+            raise RecordingError(f"{p}: not an HDF5 file ({exc})") from None
     with f:
+        check_self_contained(f, str(p))
+        yield f
+
+
+def read_recording(path: str | Path, traces: bool = True) -> Recording:
+    p = Path(path)
+    with open_checked(p) as f:
         schema = f.attrs.get("schema")
         if schema != SCHEMA:
             raise RecordingError(f"{p}: schema attribute is {schema!r}, expected {SCHEMA!r}")

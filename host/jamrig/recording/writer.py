@@ -1,4 +1,5 @@
-"""Writes recordings crash-safely: every change lands by atomic replace; a journal holds the cycle in progress."""
+"""Writes recordings crash-safely: each change is one transaction (transaction.py); a journal holds the cycle in
+progress. Side files (`FILE.h5.tmp`, `.journal`, `.undo`) are created exclusively and never through a link."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import os
 import shutil
 import struct
 from collections.abc import Iterator
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import h5py
@@ -16,25 +17,39 @@ import numpy as np
 
 from jamrig.protocol import messages as m
 from jamrig.recording.model import SCHEMA, TRACE_COLUMNS, CycleData, RunMeta
+from jamrig.recording.transaction import PagedFile, create_exclusive, fsync_dir, locked, open_no_follow, recover
 from jamrig.samples import RAW_DTYPE
 
 JOURNAL_ROW = struct.Struct("<I" + m.Sample._S.format.lstrip("<"))  # a raw row (jamrig.samples.RAW_DTYPE)
 JOURNAL_MAGIC = b"JRJ1"
 
 
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
+WRITER_LOCK_WAIT_S = 2.0  # a reader holding the file this long makes an update copy the file instead
+
+
+@dataclass
+class WriteCounts:
+    """What this writer wrote, in bytes: the recording (new data, changed pages, undo logs), the journal,
+    and whole-file copies (an update made while a reader held the file open)."""
+
+    file: int = 0
+    journal: int = 0
+    copied: int = 0
+    updates: int = 0
+    copies: int = 0
+
+    @property
+    def total(self) -> int:
+        return self.file + self.journal + self.copied
 
 
 class RecordingWriter:
     """Creates or appends to a recording file.
 
-    The file on disk is never modified in place: `_update()` copies it, changes the copy, fsyncs it
-    and renames it over the original, so a kill at any moment leaves a complete file.
+    Each change is a transaction (transaction.py): the new data is appended, the changed metadata pages
+    go through an undo log, so a kill or a power cut at any moment leaves the previous or the new file,
+    and an update costs what it adds, not the file's size. While another process (a viewer) holds the
+    file open, an update is made on a copy renamed over the original instead, as readers expect.
     """
 
     def __init__(self, path: str | Path) -> None:
@@ -43,10 +58,13 @@ class RecordingWriter:
         self.journal_path = self.path.with_name(self.path.name + ".journal")
         self._journal: object | None = None
         self._earlier_runs: list[dict[str, float]] = []  # /link counters of the runs before this one
+        self.written = WriteCounts()
 
     def continue_run(self) -> None:
         """Appending to an existing file (resume): this run's link counters add to those of the earlier runs."""
-        with h5py.File(self.path, "r") as f:
+        from jamrig.recording.reader import open_checked
+
+        with open_checked(self.path) as f:
             link = f.get("link")
             if link is None:
                 return
@@ -70,28 +88,59 @@ class RecordingWriter:
         if self.path.exists():
             raise FileExistsError(f"{self.path} exists; use --resume to continue it or choose another --out")
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        with h5py.File(self.tmp, "w") as f:
-            f.attrs["schema"] = SCHEMA
-            for key, value in asdict(meta).items():
-                f.attrs[key] = value
-            f.create_group("cycles")
-            f.create_group("link")
-            _write_lines(f, "run_events", [])
-            self._set_link(f, link_stats or {})
-        self._commit()
+        fd = create_exclusive(self.tmp)
+        try:
+            paged = PagedFile(fd)
+            with h5py.File(paged, "w") as f:
+                f.attrs["schema"] = SCHEMA
+                for key, value in asdict(meta).items():
+                    f.attrs[key] = value
+                f.create_group("cycles")
+                f.create_group("link")
+                _write_lines(f, "run_events", [])
+                self._set_link(f, link_stats or {})
+            self.written.file += paged.commit(self.tmp).total
+        finally:
+            os.close(fd)
+        os.replace(self.tmp, self.path)
+        fsync_dir(self.path)
 
     @contextlib.contextmanager
     def _update(self) -> Iterator[h5py.File]:
-        shutil.copyfile(self.path, self.tmp)
-        with h5py.File(self.tmp, "r+") as f:
-            yield f
-        self._commit()
+        recover(self.path)
+        try:
+            lock = locked(self.path, exclusive=True, wait_s=WRITER_LOCK_WAIT_S)
+            fd = lock.__enter__()
+        except TimeoutError:  # a reader has the file open: change a copy and rename it over
+            with self._update_copy() as f:
+                yield f
+            return
+        try:
+            paged = PagedFile(fd)
+            with h5py.File(paged, "r+") as f:
+                yield f
+            self.written.file += paged.commit(self.path).total
+            self.written.updates += 1
+        finally:
+            lock.__exit__(None, None, None)
 
-    def _commit(self) -> None:
-        with open(self.tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
+    @contextlib.contextmanager
+    def _update_copy(self) -> Iterator[h5py.File]:
+        fd = create_exclusive(self.tmp)
+        try:
+            with os.fdopen(open_no_follow(self.path, os.O_RDONLY), "rb") as src, \
+                    os.fdopen(os.dup(fd), "wb") as dst:
+                shutil.copyfileobj(src, dst, 1 << 20)
+            self.written.copied += os.fstat(fd).st_size
+            paged = PagedFile(fd)
+            with h5py.File(paged, "r+") as f:
+                yield f
+            self.written.file += paged.commit(self.tmp).total
+            self.written.copies += 1
+        finally:
+            os.close(fd)
         os.replace(self.tmp, self.path)
-        _fsync_dir(self.path)
+        fsync_dir(self.path)
 
     # ------------------------------------------------------------------ cycles
 
@@ -149,11 +198,12 @@ class RecordingWriter:
 
     def begin_journal(self, plan_index: int, setpoint_kpa: float, repeat: int, started: str) -> None:
         self.discard_journal()
-        fh = open(self.journal_path, "wb")  # noqa: SIM115 - kept open for the cycle
+        fh = os.fdopen(create_exclusive(self.journal_path), "wb")  # kept open for the cycle
         head = json.dumps({"plan_index": plan_index, "setpoint_kpa": setpoint_kpa, "repeat": repeat,
                            "started": started}).encode()
         fh.write(JOURNAL_MAGIC + struct.pack("<I", len(head)) + head)
         fh.flush()
+        self.written.journal += 8 + len(head)
         self._journal = fh
 
     def journal_samples(self, rows: list[tuple[int, ...]]) -> None:
@@ -162,6 +212,7 @@ class RecordingWriter:
             return
         fh.write(b"".join(JOURNAL_ROW.pack(*r) for r in rows))  # type: ignore[attr-defined]
         fh.flush()  # type: ignore[attr-defined]
+        self.written.journal += JOURNAL_ROW.size * len(rows)
 
     def discard_journal(self) -> None:
         if self._journal is not None:
@@ -173,6 +224,8 @@ class RecordingWriter:
 
 def read_journal(path: Path) -> tuple[dict, np.ndarray] | None:
     """The header and raw sample rows of a journal left by a killed run (None if absent/corrupt)."""
+    if path.is_symlink():
+        return None  # never read through a planted link
     try:
         data = path.read_bytes()
     except FileNotFoundError:
