@@ -8,7 +8,9 @@ Usage: python protocol/generate.py          # write the generated files
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+import textwrap
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -581,7 +583,14 @@ def gen_contract_python(s: sch.Schema) -> str:
     o += [f"FIRST_PHASE = m.Phase.{phases[0][0].upper()}", f"LAST_PHASE = m.Phase.{phases[-1][0].upper()}", ""]
     o += ["# what each fault and NAK code means (the schema's doc strings)"]
     o += ["FAULT_TEXT: dict[int, str] = {"] + [f'    {v}: "{d}",' for _, v, d in s.fault_codes] + ["}"]
-    o += ["NAK_TEXT: dict[int, str] = {"] + [f'    {v}: "{d}",' for _, v, d in s.nak_codes] + ["}", ""]
+    o += ["NAK_TEXT: dict[int, str] = {"] + [f'    {v}: "{d}",' for _, v, d in s.nak_codes] + ["}"]
+    o += ["# what the operator does about each fault (the schema's fix strings)"]
+    o += ["FAULT_FIX: dict[int, str] = {"]
+    for _, v, _ in s.fault_codes:
+        parts = textwrap.wrap(s.fault_fixes[v], 96, drop_whitespace=False) or [""]
+        o += [f"    {v}: {json.dumps(parts[0])}"] + [f"    {json.dumps(p)}" for p in parts[1:]]
+        o[-1] += ","
+    o += ["}", ""]
     o += [
         "",
         "def physical(obj: object, name: str) -> float:",
@@ -650,7 +659,9 @@ def device_md_sections(s: sch.Schema) -> dict[str, list[str]]:
     limits = _md_table(["limit", "value", "unit", "meaning"], [
         [lim.name, str(lim.value), lim.unit, lim.doc] for lim in s.device])
     phases = _md_table(["phase", "name"], [[str(v), n] for n, v in _cycle_phases(s)])
-    return {"config": config, "gates": gates, "limits": limits, "phases": phases}
+    faults = _md_table(["fault", "code", "meaning", "what to do"], [
+        [f"`{n}`", str(v), d, s.fault_fixes[v]] for n, v, d in s.fault_codes if v != 0])
+    return {"config": config, "gates": gates, "limits": limits, "phases": phases, "faults": faults}
 
 
 def gen_device_md(s: sch.Schema, text: str) -> str:

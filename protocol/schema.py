@@ -61,7 +61,7 @@ class Message:
     doc: str
     fields: list[Field]
     kind: str = "command"
-    reply: str | None = None
+    reply: str | None = None  # "none": an unanswered command (HEARTBEAT)
     allowed: tuple[str, ...] = ()  # states beyond idle-after-HELLO a command is accepted in (GATE_STATES)
 
 
@@ -86,6 +86,7 @@ class Schema:
     decode_errors: list[tuple[str, str]]
     nak_codes: list[tuple[str, int, str]]
     fault_codes: list[tuple[str, int, str]]
+    fault_fixes: dict[int, str]  # what the operator does about each fault
     enums: dict[str, tuple[str, list[tuple[str, int]]]]
     flags: list[tuple[str, int]]
     structs: dict[str, Struct]
@@ -178,6 +179,7 @@ def load(path: Path = SCHEMA_PATH) -> Schema:
         decode_errors=[(e["name"], e["doc"]) for e in raw["decode_error"]],
         nak_codes=[(c["name"], c["value"], c["doc"]) for c in raw["nak_code"]],
         fault_codes=[(c["name"], c["value"], c["doc"]) for c in raw["fault_code"]],
+        fault_fixes={c["value"]: c.get("fix", "") for c in raw["fault_code"]},
         enums=enums,
         flags=[(f["name"], f["bit"]) for f in raw["flag"]],
         structs=structs,
@@ -200,8 +202,10 @@ def _check(s: Schema) -> None:
             raise SchemaError(f"{m.name}: bad direction {m.direction!r}")
         if (m.direction == "host_to_device") != (m.id < 0x80):
             raise SchemaError(f"{m.name}: commands use ids < 0x80, device messages >= 0x80")
-        if m.reply is not None and m.reply not in names:
+        if m.reply is not None and m.reply != "none" and m.reply not in names:
             raise SchemaError(f"{m.name}: reply {m.reply!r} is not a message")
+        if m.direction == "host_to_device" and m.reply is None:
+            raise SchemaError(f"{m.name}: a command needs `reply` (a message name, or \"none\")")
         for i, f in enumerate(m.fields):
             if f.is_tail and i != len(m.fields) - 1:
                 raise SchemaError(f"{m.name}.{f.name}: array/text must be the last field")

@@ -156,9 +156,23 @@ class Rig {
   uint32_t heartbeat_every_ms = 0;  // > 0: send HEARTBEAT this often while running
   uint64_t last_hb_us = 0;
 
-  explicit Rig(uint8_t reset_flags = core::reset_cause::power_on) {
+  // A host that has said HELLO (with this schema's hash) and keeps the link alive with a
+  // HEARTBEAT every 100 ms, as jamrig's host does; `linked = false`: a device nobody said HELLO to.
+  explicit Rig(uint8_t reset_flags = core::reset_cause::power_on, bool linked = true) {
     dev.begin(hal, 0, reset_flags);
+    if (!linked) return;
+    cmd(hello());
+    heartbeat_every_ms = 100;
+    base_executed = dev.commands_executed();
   }
+  // A HELLO carrying this schema's hash (the one the device accepts).
+  static proto::Hello hello() {
+    proto::Hello h{};
+    h.schema_hash = proto::kSchemaHash;
+    return h;
+  }
+  uint32_t base_executed = 0;  // the HELLO the constructor sent
+  uint32_t executed() const { return dev.commands_executed() - base_executed; }
 
   // The sampling interrupt: every sample falling due before the pass at until_us, each at its own
   // time (one due at the pass's own instant comes just after it).

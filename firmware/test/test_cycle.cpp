@@ -261,14 +261,13 @@ TEST_P(FaultInPhase, ReachesTheSafeStateReportsAndLatches) {
   const FaultCase& c = GetParam();
   Rig r;
   attach_cube(r, 8000);
-  // 10 Hz conversions make the tare phase last 800 ms; a 300 ms link timeout fits every phase.
+  // 10 Hz conversions make the tare phase last 800 ms; the shortest link timeout (500 ms) is
+  // kept alive by the rig's heartbeats in every phase until the heartbeat case stops them.
   proto::SetConfig sc;
   sc.config = proto::default_config();
   sc.config.hx711_rate_hz = 10;
-  sc.config.heartbeat_timeout_ms = 300;
+  sc.config.heartbeat_timeout_ms = 500;
   ASSERT_EQ(r.cmd(sc).id, proto::msg_id::ACK);
-  ASSERT_EQ(r.cmd(proto::Hello{}).id, proto::msg_id::INFO);  // arms the heartbeat watchdog
-  r.heartbeat_every_ms = 100;
   r.cmd(run_cycle(test_cycle(5)));
   ASSERT_TRUE(r.run_until([&] { return phase_frame(r, c.phase, true) >= 0; }, 60000));
   if (c.phase == Phase::approach || c.phase == Phase::lift) r.run_ms(200);  // well under way
@@ -304,8 +303,8 @@ TEST_P(FaultInPhase, ReachesTheSafeStateReportsAndLatches) {
   EXPECT_EQ(uint8_t(ev[2].seq), uint8_t(ev[1].seq + 1));
 
   if (c.code == FaultCode::heartbeat_lost) {
-    EXPECT_GE(f.value_a, 301);
-    EXPECT_LE(f.value_a, 302);
+    EXPECT_GE(f.value_a, 501);
+    EXPECT_LE(f.value_a, 502);
   }
   if (c.code == FaultCode::over_vacuum) {
     // value_b: the trip level for a high vacuum, the reading in mV for an impossible reading.

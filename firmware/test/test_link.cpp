@@ -25,8 +25,8 @@ std::vector<uint8_t> raw_frame(uint8_t id, uint8_t seq, size_t n) {
 }  // namespace
 
 TEST(Link, HelloAnswersInfo) {
-  Rig r;
-  Frame f = r.cmd(proto::Hello{}, 42);
+  Rig r(core::reset_cause::power_on, false);
+  Frame f = r.cmd(Rig::hello(), 42);
   ASSERT_EQ(f.id, proto::msg_id::INFO);
   EXPECT_EQ(f.seq, 42);
   proto::Info i = f.as<proto::Info>();
@@ -42,33 +42,60 @@ TEST(Link, HelloAnswersInfo) {
 }
 
 TEST(Link, WatchdogResetIsReportedOnceAfterHello) {
-  Rig r(core::reset_cause::watchdog);
-  r.cmd(proto::Hello{});
+  Rig r(core::reset_cause::watchdog, false);
+  r.cmd(Rig::hello());
   r.run_ms(5);
   std::vector<Frame> logs = r.of(proto::msg_id::LOG);
   ASSERT_EQ(logs.size(), 1u);
   proto::Log l = logs[0].as<proto::Log>();
   EXPECT_EQ(std::string(l.text, l.text_len), "reset: watchdog");
-  r.cmd(proto::Hello{});
+  r.cmd(Rig::hello());
   r.run_ms(5);
   EXPECT_EQ(r.of(proto::msg_id::LOG).size(), 1u);
 }
 
 TEST(Link, EveryCommandGetsExactlyOneReplyWithItsSeq) {
   Rig r;
+  size_t from = r.frames.size();
   EXPECT_EQ(r.cmd(proto::GetConfig{}, 3).id, proto::msg_id::CONFIG);
   EXPECT_EQ(r.cmd(proto::GetStatus{}, 4).id, proto::msg_id::STATUS);
-  Frame a = r.cmd(proto::Heartbeat{}, 5);
+  Frame a = r.cmd(proto::Vent{}, 6);
   EXPECT_EQ(a.id, proto::msg_id::ACK);
-  EXPECT_EQ(a.as<proto::Ack>().command_id, proto::msg_id::HEARTBEAT);
-  EXPECT_EQ(r.cmd(proto::Vent{}, 6).id, proto::msg_id::ACK);
+  EXPECT_EQ(a.as<proto::Ack>().command_id, proto::msg_id::VENT);
   EXPECT_EQ(r.cmd(proto::ClearFault{}, 7).id, proto::msg_id::ACK);
   EXPECT_EQ(r.cmd(proto::Abort{}, 8).id, proto::msg_id::ACK);
   r.run_ms(20);
-  size_t replies = 0;
-  for (const Frame& f : r.frames)
-    if (f.id < proto::msg_id::SAMPLES) ++replies;
-  EXPECT_EQ(replies, 6u);
+  EXPECT_EQ(r.replies(from).size(), 5u);
+}
+
+TEST(Link, HeartbeatIsNotAnsweredNorCountedAsAnExecution) {
+  Rig r;
+  r.heartbeat_every_ms = 0;
+  uint32_t before = r.status().commands_executed;
+  size_t from = r.frames.size();
+  for (int i = 0; i < 5; ++i) r.send(proto::Heartbeat{}, 0);
+  r.run_ms(20);
+  EXPECT_TRUE(r.replies(from).empty());
+  EXPECT_EQ(r.status().commands_executed, before + 1) << "only the GET_STATUS";
+}
+
+TEST(Link, AHeartbeatBetweenACommandAndItsRetransmissionDoesNotMakeItRunTwice) {
+  Rig r;
+  r.cmd(proto::Home{}, 10);
+  ASSERT_TRUE(r.run_until([&] { return r.dev.state() == proto::State::idle; }, 20000));
+  proto::Move m;
+  m.target_um = 10000;
+  m.speed_um_s = 10000;
+  Frame first = r.cmd(m, 20);
+  ASSERT_EQ(first.id, proto::msg_id::ACK);
+  ASSERT_TRUE(r.run_until([&] { return r.dev.state() == proto::State::idle; }, 5000));
+  r.hal.position = 1234;
+  r.send(proto::Heartbeat{}, 0);  // the host's keepalive, sent while the MOVE's reply was lost
+  r.run_ms(5);
+  Frame again = r.cmd(m, 20);
+  EXPECT_EQ(again.payload, first.payload);
+  r.run_ms(50);
+  EXPECT_EQ(r.hal.position, 1234) << "the retransmitted MOVE was not executed again";
 }
 
 TEST(Link, DuplicateIsAnsweredFromTheCacheAndNotExecutedAgain) {
@@ -126,16 +153,18 @@ TEST(Link, SameSeqWithADifferentCommandIsNew) {
 
 TEST(Link, DuplicateRestartsTheHeartbeatWatchdog) {
   Rig r;
-  r.cmd(proto::Hello{}, 1);
+  r.heartbeat_every_ms = 0;
+  r.cmd(Rig::hello(), 1);
   for (int i = 0; i < 6; ++i) {
     r.run_ms(1000);
-    r.cmd(proto::Heartbeat{}, 2);  // the same frame each time: duplicates after the first
+    r.cmd(proto::GetStatus{}, 2);  // the same frame each time: duplicates after the first
   }
   EXPECT_NE(r.dev.state(), proto::State::faulted);
 }
 
 TEST(Link, MalformedFramesGetNoReplyAndAreCounted) {
   Rig r;
+  size_t from = r.frames.size();
   std::vector<uint8_t> good = raw_frame(proto::msg_id::HEARTBEAT, 1, 0);
   std::vector<uint8_t> bad_crc = good;
   bad_crc[2] ^= 0x01;
@@ -163,12 +192,12 @@ TEST(Link, MalformedFramesGetNoReplyAndAreCounted) {
   const uint8_t empty[] = {0x00, 0x00};  // resynchronising delimiters are not bad frames
   r.send_raw(empty, sizeof empty);
   r.run_ms(50);
-  EXPECT_TRUE(r.replies().empty());
+  EXPECT_TRUE(r.replies(from).empty());
   EXPECT_EQ(r.dev.frames_bad(), 6);
   proto::Status st = r.status();
   EXPECT_EQ(st.frames_bad, 6);
   // The link still works after the garbage.
-  EXPECT_EQ(r.cmd(proto::Heartbeat{}).id, proto::msg_id::ACK);
+  EXPECT_EQ(r.cmd(proto::Vent{}).id, proto::msg_id::ACK);
 }
 
 TEST(Link, MaximumSampleRateFollowsTheBaudRate) {
@@ -201,8 +230,8 @@ TEST(Link, DeviceMessageIdsAreUnknownCommandsBeforeLengthIsChecked) {
 
 TEST(Link, WrongPayloadLengthIsBadLength) {
   Rig r;
-  const uint8_t ids[] = {proto::msg_id::HELLO, proto::msg_id::SET_CONFIG, proto::msg_id::MOVE,
-                         proto::msg_id::SET_VACUUM, proto::msg_id::RUN_CYCLE, proto::msg_id::ABORT};
+  const uint8_t ids[] = {proto::msg_id::SET_CONFIG, proto::msg_id::MOVE, proto::msg_id::SET_VACUUM,
+                         proto::msg_id::RUN_CYCLE, proto::msg_id::ABORT, proto::msg_id::HEARTBEAT};
   uint8_t seq = 40;
   for (uint8_t id : ids) {
     std::vector<uint8_t> f = raw_frame(id, seq++, 5);
@@ -216,7 +245,113 @@ TEST(Link, WrongPayloadLengthIsBadLength) {
   }
 }
 
-// NAK precedence: unknown_command > bad_length > faulted > busy > bad_value > not_homed.
+// ---------------------------------------------------------------------------------------------
+// The HELLO gate.
+
+TEST(Hello, MotionVacuumAndConfigurationAreRefusedUntilAHelloWithThisSchemasHash) {
+  Rig r(core::reset_cause::power_on, false);
+  proto::Move mv;
+  mv.target_um = 1000;
+  mv.speed_um_s = 1000;
+  proto::SetVacuum sv;
+  sv.target_pa = 20000;
+  proto::SetConfig sc;
+  sc.config = proto::default_config();
+  proto::RunCycle rc{};
+  auto refused = [&](const char* when) {
+    EXPECT_EQ(nak_of(r.cmd(proto::Home{})).error, uint8_t(NakCode::no_hello)) << when;
+    EXPECT_EQ(nak_of(r.cmd(proto::Tare{})).error, uint8_t(NakCode::no_hello)) << when;
+    EXPECT_EQ(nak_of(r.cmd(mv)).error, uint8_t(NakCode::no_hello)) << when;
+    EXPECT_EQ(nak_of(r.cmd(sv)).error, uint8_t(NakCode::no_hello)) << when;
+    EXPECT_EQ(nak_of(r.cmd(sc)).error, uint8_t(NakCode::no_hello)) << when;
+    EXPECT_EQ(nak_of(r.cmd(rc)).error, uint8_t(NakCode::no_hello)) << when;
+    r.run_ms(50);
+    EXPECT_TRUE(r.safe()) << when;
+    EXPECT_EQ(r.dev.state(), proto::State::idle) << when;
+  };
+  refused("before any HELLO");
+  // Reads and the safe-state commands answer.
+  EXPECT_EQ(r.cmd(proto::GetStatus{}).id, proto::msg_id::STATUS);
+  EXPECT_EQ(r.cmd(proto::Vent{}).id, proto::msg_id::ACK);
+  EXPECT_EQ(r.cmd(proto::Abort{}).id, proto::msg_id::ACK);
+
+  proto::Hello other;
+  other.schema_hash = proto::kSchemaHash ^ 0x00010000u;
+  Frame info = r.cmd(other);
+  ASSERT_EQ(info.id, proto::msg_id::INFO) << "a host of another schema still learns this device's hash";
+  EXPECT_EQ(info.as<proto::Info>().schema_hash, proto::kSchemaHash);
+  refused("after a HELLO with another schema's hash");
+  std::vector<uint8_t> empty_hello = raw_frame(proto::msg_id::HELLO, 77, 0);  // an older host's HELLO
+  size_t from = r.frames.size();
+  r.send_raw(empty_hello.data(), empty_hello.size());
+  r.run_ms(10);
+  ASSERT_EQ(r.replies(from).size(), 1u);
+  EXPECT_EQ(r.replies(from)[0].id, proto::msg_id::INFO);
+  refused("after a HELLO without a hash");
+  r.run_ms(5000);
+  EXPECT_EQ(r.dev.state(), proto::State::idle) << "the watchdog is not armed by a HELLO that did not match";
+
+  ASSERT_EQ(r.cmd(Rig::hello()).id, proto::msg_id::INFO);
+  r.heartbeat_every_ms = 100;
+  EXPECT_EQ(r.cmd(sc).id, proto::msg_id::ACK);
+  EXPECT_EQ(r.cmd(proto::Home{}).id, proto::msg_id::ACK);
+  ASSERT_TRUE(r.run_until([&] { return r.dev.state() != proto::State::busy; }, 20000));
+  EXPECT_TRUE(r.dev.homed());
+  r.cmd(other);  // a HELLO with another hash closes the gate again
+  EXPECT_EQ(nak_of(r.cmd(mv)).error, uint8_t(NakCode::no_hello));
+}
+
+TEST(Hello, ByeLeavesTheRigSafeDisarmsTheWatchdogAndClosesTheGate) {
+  Rig r;
+  proto::SetVacuum sv;
+  sv.target_pa = 20000;
+  ASSERT_EQ(r.cmd(sv).id, proto::msg_id::ACK);
+  r.run_ms(50);
+  EXPECT_TRUE(r.hal.pump);
+  Frame bye = r.cmd(proto::Bye{});
+  ASSERT_EQ(bye.id, proto::msg_id::ACK);
+  EXPECT_EQ(bye.as<proto::Ack>().command_id, proto::msg_id::BYE);
+  r.heartbeat_every_ms = 0;
+  r.run_ms(10);
+  EXPECT_TRUE(r.safe());
+  r.run_ms(10000);
+  EXPECT_EQ(r.dev.state(), proto::State::idle) << "no heartbeat_lost after a clean goodbye";
+  EXPECT_EQ(nak_of(r.cmd(sv)).error, uint8_t(NakCode::no_hello));
+}
+
+TEST(Hello, ByeDuringACycleEndsItAborted) {
+  Rig r;
+  r.cmd(proto::Home{});
+  ASSERT_TRUE(r.run_until([&] { return r.dev.state() == proto::State::idle; }, 20000));
+  proto::RunCycle rc = run_cycle(test_cycle(3));
+  ASSERT_EQ(r.cmd(rc).id, proto::msg_id::ACK);
+  r.run_ms(300);
+  ASSERT_EQ(r.dev.state(), proto::State::cycle);
+  size_t from = r.frames.size();
+  ASSERT_EQ(r.cmd(proto::Bye{}).id, proto::msg_id::ACK);
+  r.run_ms(20);
+  EXPECT_TRUE(r.safe());
+  std::vector<Frame> results = r.of(proto::msg_id::CYCLE_RESULT, from);
+  ASSERT_EQ(results.size(), 1u);
+  EXPECT_EQ(results[0].as<proto::CycleResult>().status, uint8_t(proto::CycleStatus::aborted));
+}
+
+// NAK precedence: unknown_command > bad_length > no_hello > faulted > busy > bad_value > not_homed.
+TEST(NakPrecedence, BadLengthBeatsNoHelloAndNoHelloBeatsFaulted) {
+  Rig r(core::reset_cause::power_on, false);
+  std::vector<uint8_t> f = raw_frame(proto::msg_id::MOVE, 50, 2);
+  size_t from = r.frames.size();
+  r.send_raw(f.data(), f.size());
+  r.run_ms(5);
+  ASSERT_EQ(r.replies(from).size(), 1u);
+  EXPECT_EQ(nak_of(r.replies(from)[0]).error, uint8_t(NakCode::bad_length));
+  r.hal.estop_on = true;
+  r.run_ms(2);
+  r.hal.estop_on = false;
+  ASSERT_EQ(r.dev.state(), proto::State::faulted);
+  EXPECT_EQ(nak_of(r.cmd(proto::Home{})).error, uint8_t(NakCode::no_hello));
+}
+
 TEST(NakPrecedence, BadLengthBeatsFaulted) {
   Rig r;
   r.hal.estop_on = true;
@@ -245,9 +380,8 @@ TEST(NakPrecedence, FaultedBeatsBusyAndBadValue) {
   proto::SetConfig sc{};
   EXPECT_EQ(nak_of(r.cmd(sc)).error, uint8_t(NakCode::faulted));
   // The commands allowed while faulted still answer.
-  EXPECT_EQ(r.cmd(proto::Hello{}).id, proto::msg_id::INFO);
+  EXPECT_EQ(r.cmd(Rig::hello()).id, proto::msg_id::INFO);
   EXPECT_EQ(r.cmd(proto::GetConfig{}).id, proto::msg_id::CONFIG);
-  EXPECT_EQ(r.cmd(proto::Heartbeat{}).id, proto::msg_id::ACK);
   EXPECT_EQ(r.cmd(proto::Vent{}).id, proto::msg_id::ACK);
   EXPECT_EQ(r.cmd(proto::Abort{}).id, proto::msg_id::ACK);
   EXPECT_EQ(r.dev.state(), proto::State::faulted) << "ABORT does not clear a latched fault";
@@ -376,7 +510,7 @@ TEST(Config, RoundTripsAndAppliesARateChange) {
   EXPECT_EQ(c.config.travel_um, 50000u);
   EXPECT_EQ(c.config.hx711_rate_hz, 10);
   EXPECT_FALSE(r.hal.hx_fast);
-  EXPECT_EQ(r.cmd(proto::Hello{}).as<proto::Info>().travel_um, 50000u);
+  EXPECT_EQ(r.cmd(Rig::hello()).as<proto::Info>().travel_um, 50000u);
 }
 
 struct BadField {
@@ -423,9 +557,9 @@ INSTANTIATE_TEST_SUITE_P(
 // Heartbeat.
 
 TEST(Heartbeat, LossAfterHelloTripsTheFault) {
-  Rig r;
+  Rig r(core::reset_cause::power_on, false);
   uint64_t t0 = r.t_us;  // the next pass reads the HELLO
-  r.cmd(proto::Hello{});
+  r.cmd(Rig::hello());
   ASSERT_TRUE(r.run_until([&] { return r.dev.state() == proto::State::faulted; }, 5000));
   EXPECT_EQ(r.dev.fault(), proto::FaultCode::heartbeat_lost);
   EXPECT_GE(r.t_us - t0, 2002000u) << "more than 2000 ms after the HELLO was read";
@@ -436,27 +570,35 @@ TEST(Heartbeat, LossAfterHelloTripsTheFault) {
 }
 
 TEST(Heartbeat, KeptAliveByAnyCommandAndNotArmedWithoutHello) {
-  Rig r;
+  Rig r(core::reset_cause::power_on, false);
   r.run_ms(5000);
   EXPECT_EQ(r.dev.state(), proto::State::idle) << "not armed before HELLO";
-  r.cmd(proto::Hello{});
+  r.cmd(Rig::hello());
   for (int i = 0; i < 10; ++i) {
     r.run_ms(1500);
-    if (i % 2) r.cmd(proto::Heartbeat{});
-    else r.cmd(proto::GetStatus{});
+    if (i % 2) {
+      r.send(proto::Heartbeat{}, 0);
+      r.poll_once();
+    } else {
+      r.cmd(proto::GetStatus{});
+    }
   }
   EXPECT_EQ(r.dev.state(), proto::State::idle);
 }
 
-TEST(Heartbeat, ZeroTimeoutDisablesIt) {
+TEST(Heartbeat, TheWatchdogCannotBeSwitchedOffOrMadeShorterThanHalfASecond) {
   Rig r;
   proto::SetConfig sc;
   sc.config = proto::default_config();
-  sc.config.heartbeat_timeout_ms = 0;
-  r.cmd(sc);
-  r.cmd(proto::Hello{});
-  r.run_ms(10000);
-  EXPECT_EQ(r.dev.state(), proto::State::idle);
+  for (uint16_t ms : {0, 1, 499}) {
+    sc.config.heartbeat_timeout_ms = ms;
+    EXPECT_EQ(nak_of(r.cmd(sc)).error, uint8_t(NakCode::bad_value)) << ms;
+  }
+  sc.config.heartbeat_timeout_ms = 500;
+  EXPECT_EQ(r.cmd(sc).id, proto::msg_id::ACK);
+  r.heartbeat_every_ms = 0;
+  ASSERT_TRUE(r.run_until([&] { return r.dev.state() == proto::State::faulted; }, 1000));
+  EXPECT_EQ(r.dev.fault(), proto::FaultCode::heartbeat_lost);
 }
 
 TEST(Link, KnownIdsMatchTheSchema) {
@@ -474,6 +616,10 @@ TEST(Link, EveryHostToDeviceIdOfTheSchemaIsACommand) {
     r.send_raw(f.data(), f.size());
     r.run_ms(20);
     ASSERT_EQ(r.replies(from).size(), 1u) << id;
+    if (id == proto::msg_id::HELLO) {
+      EXPECT_EQ(r.replies(from)[0].id, proto::msg_id::INFO) << "HELLO is answered whatever its length";
+      continue;
+    }
     EXPECT_EQ(nak_of(r.replies(from)[0]).error, uint8_t(NakCode::bad_length)) << id;
   }
 }

@@ -36,7 +36,9 @@ def main() -> int:
             check=True,
         )
         frames = [
-            encode_frame(m.SetConfig(config=dataclasses.replace(DEFAULTS)), 1),
+            encode_frame(m.Hello(schema_hash=m.SCHEMA_HASH), 0),  # the device refuses the rest before it
+            # the longest watchdog: this script sends no heartbeats in its 6.5 emulated seconds
+            encode_frame(m.SetConfig(config=dataclasses.replace(DEFAULTS, heartbeat_timeout_ms=60000)), 1),
             encode_frame(m.Home(), 2),
             encode_frame(m.Move(target_um=10000, speed_um_s=20000), 3),
             encode_frame(m.GetStatus(), 4),
@@ -57,7 +59,7 @@ def main() -> int:
         (samples if isinstance(f.message, m.Samples) else replies).append(f)
     problems = []
     kinds = [type(f.message).__name__ for f in replies]
-    if kinds != ["Ack", "Ack", "Ack", "Status", "Status"]:
+    if kinds != ["Info", "Ack", "Ack", "Ack", "Status", "Status"]:
         problems.append(f"replies {kinds}")
     status = replies[-1].message if replies else None
     if status is None or status.position_steps != 4000 or not status.flags & m.Flag.HOMED:

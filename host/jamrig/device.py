@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import threading
 import time
 from dataclasses import dataclass
@@ -68,7 +67,7 @@ class Device:
         self.heartbeat_error: BaseException | None = None
 
     def hello(self) -> DeviceInfo:
-        reply = self.link.request(m.Hello())
+        reply = self.link.request(m.Hello(schema_hash=m.SCHEMA_HASH))
         if not isinstance(reply, m.Info):
             raise HandshakeError(f"HELLO answered with {reply.NAME}")
         self.info = check_handshake(reply)
@@ -116,7 +115,11 @@ class Device:
         self.link.request(m.ClearFault())
 
     def heartbeat(self) -> None:
-        self.link.request(m.Heartbeat())
+        self.link.keepalive()
+
+    def bye(self) -> None:
+        """The clean goodbye: the rig safe, its watchdog disarmed, HELLO needed again."""
+        self.link.request(m.Bye())
 
     def wait_idle(self, timeout_s: float, poll_s: float = 0.05) -> m.Status:
         """Polls STATUS until the device is idle or faulted."""
@@ -131,13 +134,15 @@ class Device:
 
     # ------------------------------------------------------------------ heartbeat
 
-    def start_heartbeat(self, period_s: float) -> None:
-        """Sends HEARTBEAT every period_s from a background thread until stop_heartbeat()."""
+    def start_heartbeat(self, period_s: float | None = None) -> None:
+        """Sends HEARTBEAT every period_s (default: the link timing's keepalive) from a thread of its own
+        until stop_heartbeat(); no command, retransmission or file write on another thread waits on it."""
         self.stop_heartbeat()
         self._hb_stop.clear()
+        period = self.link.timing.keepalive_s if period_s is None else period_s
 
         def loop() -> None:
-            while not self._hb_stop.wait(period_s):
+            while not self._hb_stop.wait(period):
                 try:
                     self.heartbeat()
                 except LinkError as exc:
@@ -152,13 +157,6 @@ class Device:
         if self._hb_thread is not None:
             self._hb_thread.join(timeout=2.0)
             self._hb_thread = None
-
-    def disarm_watchdog(self) -> None:
-        """Before disconnecting from an idle device: heartbeat timeout 0, so it does not latch
-        heartbeat_lost once we are gone (the next run's configuration arms it again)."""
-        st = self.status()
-        if st.state == m.State.IDLE:
-            self.set_config(dataclasses.replace(self.get_config(), heartbeat_timeout_ms=0))
 
     def safe_state(self) -> None:
         """Best effort: ABORT (motor stop, valve closed, vent open); never raises."""

@@ -35,8 +35,10 @@ def hil_built() -> Built:
 
 @pytest.fixture
 def connect(backend: str, request: pytest.FixtureRequest) -> Iterator[Callable[..., Rig]]:
-    """connect(speed=None, heartbeat_s=0.3, effects=None) -> Rig.
+    """connect(speed=None, heartbeat_s=0.3, effects=None, hello=True) -> Rig.
 
+    hello: say HELLO with this schema's hash first, as every host does (the device refuses motion,
+    vacuum and configuration before it; it also arms the watchdog, which the probe's heartbeats feed).
     speed: the simulated device's clock in virtual s per wall s, busy or idle (None: as fast as it
     goes when busy, 5x when idle); the firmware in simavr always runs as fast as the emulator can.
     """
@@ -45,7 +47,8 @@ def connect(backend: str, request: pytest.FixtureRequest) -> Iterator[Callable[.
         pytest.skip(BOARD_SKIP)
     opened: list[tuple[Probe, Any]] = []
 
-    def make(speed: float | None = None, heartbeat_s: float | None = 0.3, effects: Effects | None = None) -> Rig:
+    def make(speed: float | None = None, heartbeat_s: float | None = 0.3, effects: Effects | None = None,
+             hello: bool = True) -> Rig:
         dev: Any
         if backend == "sim":
             dev = SimDevice(RIG, effects or Effects(), seed=1, max_speed_factor=speed,
@@ -64,6 +67,10 @@ def connect(backend: str, request: pytest.FixtureRequest) -> Iterator[Callable[.
             probe.ack(m.Abort())
             probe.ack(m.ClearFault())
             probe.ack(m.SetConfig(config=default_config()))
+            if not hello:
+                probe.ack(m.Bye())
+        elif hello:
+            probe.info()
         return Rig(backend, probe, dev)
 
     yield make

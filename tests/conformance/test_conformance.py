@@ -104,8 +104,7 @@ def test_nak_precedence(connect) -> None:
     assert nak(p.request(m.Move(target_um=10**9, speed_um_s=0))) == m.NakCode.FAULTED  # faulted beats bad_value
     assert nak(p.request(m.Home())) == m.NakCode.FAULTED
     assert nak(p.request(m.SetVacuum(target_pa=1000))) == m.NakCode.FAULTED
-    for ok in (m.Heartbeat(), m.Vent()):
-        p.ack(ok)
+    p.ack(m.Vent())
     assert isinstance(p.request(m.GetConfig()), m.Config)
     p.ack(m.ClearFault())
     st = p.status()
@@ -173,8 +172,7 @@ def test_abort_from_every_phase(connect) -> None:
 def test_heartbeat_loss(connect) -> None:
     rig = connect(speed=1.0, heartbeat_s=0.1)
     p = rig.probe
-    p.ack(m.SetConfig(config=default_config(heartbeat_timeout_ms=300)))
-    p.info()  # HELLO arms the watchdog
+    p.ack(m.SetConfig(config=default_config(heartbeat_timeout_ms=500)))
     p.ack(m.SetVacuum(target_pa=20000))
     p.pump(0.3)
     assert not is_safe(p.status().flags)
@@ -191,14 +189,65 @@ def test_heartbeat_loss(connect) -> None:
     assert p.status().state == m.State.IDLE
 
 
-@pytest.mark.backends(*INJECTING)  # fresh devices only: connect() on a board starts with HELLO
-def test_heartbeat_not_armed_before_hello(connect) -> None:
-    rig = connect(speed=1.0, heartbeat_s=None)
+def test_heartbeat_not_armed_before_hello_nor_after_bye(connect) -> None:
+    rig = connect(speed=1.0, heartbeat_s=None, hello=False)
     p = rig.probe
-    p.ack(m.SetConfig(config=default_config(heartbeat_timeout_ms=200)))
-    p.pump(0.8)
+    p.pump(2.5)  # longer than the default 2 s watchdog
     st = p.status()
     assert st.state == m.State.IDLE and st.fault == F.NONE
+    p.info()
+    p.heartbeat_s = 0.1
+    p.ack(m.SetConfig(config=default_config(heartbeat_timeout_ms=500)))
+    p.ack(m.Bye())
+    p.heartbeat_s = None
+    p.pump(1.0)
+    st = p.status()
+    assert st.state == m.State.IDLE and st.fault == F.NONE, st
+
+
+def test_the_watchdog_cannot_be_switched_off(connect) -> None:
+    p = connect().probe
+    base = {k: getattr(default_config(), k) for k in m.DeviceConfig.LIMITS}
+    for ms in (0, 499):
+        bad = m.DeviceConfig(**{**base, "heartbeat_timeout_ms": ms})
+        assert nak(p.request(m.SetConfig(config=bad))) == m.NakCode.BAD_VALUE, ms
+
+
+GATED = [m.SetConfig(config=default_config()), m.Home(), m.Tare(), m.Move(target_um=1000, speed_um_s=1000),
+         m.SetVacuum(target_pa=20000), m.RunCycle(params=short_cycle())]
+
+
+def test_motion_vacuum_and_configuration_need_a_hello_with_this_schemas_hash(connect) -> None:
+    """The gate, on both implementations: before a HELLO, after one from another schema (same-size commands
+    included), after an empty one; reads and the safe-state commands always answer."""
+    rig = connect(speed=1.0, hello=False)
+    p = rig.probe
+
+    def all_refused(when: str) -> None:
+        for cmd in GATED:
+            assert nak(p.request(cmd)) == m.NakCode.NO_HELLO, (when, cmd.NAME)
+        st = p.status()
+        assert st.state == m.State.IDLE, (when, st)
+        assert_safe(st)
+
+    all_refused("before HELLO")
+    for ok in (m.Vent(), m.Abort(), m.ClearFault()):
+        p.ack(ok)
+    assert isinstance(p.request(m.GetConfig()), m.Config)
+    info = p.request(m.Hello(schema_hash=m.SCHEMA_HASH ^ 0x5A5A5A5A))
+    assert isinstance(info, m.Info) and info.schema_hash == m.SCHEMA_HASH  # the other host learns our hash
+    all_refused("after a HELLO from another schema")
+    s = p.next_seq()
+    p.send_raw(raw_frame(m.Hello.ID, s, b""))  # an older host's HELLO, without a hash
+    assert isinstance(p.reply_to(s), m.Info)
+    all_refused("after a HELLO without a hash")
+    assert isinstance(p.request(m.Hello(schema_hash=m.SCHEMA_HASH)), m.Info)
+    p.ack(m.SetConfig(config=default_config()))
+    p.ack(m.Home())
+    p.wait_status(lambda st: st.state == m.State.IDLE, 20.0)
+    assert p.status().flags & m.Flag.HOMED
+    p.ack(m.Bye())
+    all_refused("after BYE")
 
 
 def test_over_vacuum_trip(connect) -> None:
@@ -295,16 +344,21 @@ def test_duplicate_commands(connect) -> None:
     p = rig.probe
     n0 = p.status().commands_executed
     s = p.next_seq()
-    wire = encode_frame(m.Heartbeat(), s)
+    wire = encode_frame(m.Vent(), s)
     for _ in range(3):  # one execution, three identical replies
         p.send_raw(wire)
     p.pump(0.2)
-    hb = p.replies_to(s)
-    assert len(hb) == 3 and all(fr.message == m.Ack(command_id=m.Heartbeat.ID) for fr in hb)
-    assert p.status().commands_executed == n0 + 2  # the heartbeat once, GET_STATUS once
-    # Two new HEARTBEATs with different sequence numbers both execute.
-    p.ack(m.Heartbeat())
-    p.ack(m.Heartbeat())
+    acks = p.replies_to(s)
+    assert len(acks) == 3 and all(fr.message == m.Ack(command_id=m.Vent.ID) for fr in acks)
+    assert p.status().commands_executed == n0 + 2  # the VENT once, GET_STATUS once
+    # Two new VENTs with different sequence numbers both execute; HEARTBEATs are neither answered nor counted.
+    p.ack(m.Vent())
+    p.ack(m.Vent())
+    since = len(p.got.replies)
+    for _ in range(3):
+        p.send(m.Heartbeat(), 0)
+    p.pump(0.2)
+    assert p.got.replies[since:] == []
     n1 = p.status().commands_executed
     assert n1 == n0 + 5
     # A retransmitted GET_STATUS gets the stored reply byte for byte, not a fresh status.
@@ -318,6 +372,18 @@ def test_duplicate_commands(connect) -> None:
     again = p.replies_to(s)
     assert len(again) == 2 and encode_frame(again[0].message, s) == encode_frame(again[1].message, s)
     assert isinstance(first, m.Status) and first.commands_executed == n1 + 1
+    # A HEARTBEAT between a command and its retransmission does not make it run twice.
+    n2 = p.status().commands_executed
+    s = p.next_seq()
+    wire = encode_frame(m.Vent(), s)
+    p.send_raw(wire)
+    p.reply_to(s)
+    p.send(m.Heartbeat(), 0)
+    p.pump(0.05)
+    since = len(p.got.replies)
+    p.send_raw(wire)
+    assert p.reply_to(s, since=since) == m.Ack(command_id=m.Vent.ID)
+    assert p.status().commands_executed == n2 + 2  # the VENT once and this GET_STATUS
     # A NAKed command is not stored: its retransmission is judged again (DEVICE.md: "executed").
     p.ack(m.Home())
     s = p.next_seq()

@@ -142,7 +142,9 @@ def test_device_fault_shows_its_meaning_and_can_be_cleared(qtbot, window: MainWi
     qtbot.mouseClick(window.campaign_panel.start, QtCore.Qt.MouseButton.LeftButton)
     with qtbot.waitSignal(window.run_ended, timeout=RUN_TIMEOUT_MS) as sig:
         pass
-    assert sig.args == ["interrupted: device fault: pressure_timeout"]
+    (ended,) = sig.args
+    assert ended.startswith("interrupted: device fault pressure_timeout: target vacuum not reached in time")
+    assert "what to do: the target was not reached: look for a leak" in ended
     b = window.banner
     assert b.isVisible() and b.level == "fault" and b.fault is not None
     assert b.fault.name == "pressure_timeout"

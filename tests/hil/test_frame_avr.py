@@ -18,6 +18,7 @@ from cobs import cobs
 
 from jamrig.hil.build import REPO
 from jamrig.hil.timing import run_timing
+from jamrig.protocol import messages as m
 
 FW_SRC = REPO / "firmware" / "src"
 VECTORS = REPO / "protocol" / "vectors" / "valid.json"
@@ -98,7 +99,7 @@ def test_avr_encoder_reproduces_every_golden_vector(avr_output: tuple[bytes, byt
     got, expected = avr_output
     frames = vector_frames()
     n = sum(len(w) for *_, w in frames)
-    assert len(frames) == 69
+    assert {msg_id for msg_id, *_ in frames} >= set(m.MESSAGES)  # every message of the schema is in there
     assert got[:n] == expected[:n]
 
 

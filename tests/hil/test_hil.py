@@ -29,6 +29,7 @@ def built() -> Built:
 def hil(built: Built) -> Iterator[tuple[HilDevice, Probe]]:
     dev = HilDevice(RigParams(contact_depth_mm=3.0, start_position_mm=2.0), seed=3, built=built)
     probe = Probe(dev.start())
+    probe.info()  # HELLO with this schema's hash: the firmware refuses motion and vacuum before it
     yield dev, probe
     probe.close()
     dev.stop()
@@ -93,7 +94,7 @@ def test_safety_timings_emulated(hil: tuple[HilDevice, Probe]) -> None:
     dev, p = hil
     t = abort_to_vent(dev, p)
     assert 0 < t.ms <= 5.0, t
-    t = heartbeat_to_safe(dev, p, timeout_ms=300)
-    assert 300 <= t.ms <= 305, t
+    t = heartbeat_to_safe(dev, p, timeout_ms=500)
+    assert 500 <= t.ms <= 505, t
     t = over_vacuum_to_vent(dev, p, trip_pa=20000)
     assert 0 < t.ms <= 5.0, t

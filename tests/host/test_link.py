@@ -8,11 +8,12 @@ import time
 import pytest
 import serial
 
-from jamrig.device import check_handshake
-from jamrig.link import HandshakeError, Link, NakError
+from jamrig.device import Device, check_handshake
+from jamrig.link import HandshakeError, Link, LinkTimeout, LinkTiming, NakError
 from jamrig.link.faults import FaultSpec, FaultyPort, register
 from jamrig.link.link import RetransmitTimer
 from jamrig.protocol import messages as m
+from jamrig.protocol.frame import encode_frame
 from jamrig.sim import RigParams, SimDevice
 
 
@@ -80,7 +81,7 @@ def test_handshake_refuses_another_schema() -> None:
 
 def test_commands_and_naks_over_a_pty(sim: SimDevice) -> None:
     with Link(sim.start()) as link:
-        info = link.request(m.Hello())
+        info = link.request(m.Hello(schema_hash=m.SCHEMA_HASH))
         assert isinstance(info, m.Info) and info.schema_hash == m.SCHEMA_HASH
         with pytest.raises(NakError, match="not_homed"):
             link.request(m.Move(target_um=1000, speed_um_s=1000))
@@ -91,15 +92,15 @@ def test_commands_and_naks_over_a_pty(sim: SimDevice) -> None:
 def test_ten_thousand_commands_execute_exactly_once_at_ber_1e3(sim: SimDevice) -> None:
     port = FaultyPort(serial.serial_for_url(sim.start(), timeout=0.02), FaultSpec(ber=1e-3, seed=11))
     with Link(port, retries=20) as link:
-        link.request(m.Hello())
+        link.request(m.Hello(schema_hash=m.SCHEMA_HASH))
         before = link.request(m.GetStatus())
         assert isinstance(before, m.Status)
         n = 10_000
         for _ in range(n):
-            link.request(m.Heartbeat())
+            link.request(m.Vent())
         after = link.request(m.GetStatus())
         assert isinstance(after, m.Status)
-    # every HEARTBEAT executed once; the first GET_STATUS executed once more
+    # every VENT executed once; the first GET_STATUS executed once more
     assert after.commands_executed - before.commands_executed == n + 1
     assert link.stats.retransmits > 0  # the faults were real
     assert port.counts.flipped > 0
@@ -109,13 +110,13 @@ def test_every_telemetry_gap_is_counted_at_ber_1e3(sim: SimDevice) -> None:
     port = FaultyPort(serial.serial_for_url(sim.start(), timeout=0.02), FaultSpec(ber=1e-3, seed=12,
                                                                                     directions="to_host"))
     with Link(port, retries=20) as link:
-        link.request(m.Hello())
+        link.request(m.Hello(schema_hash=m.SCHEMA_HASH))
         cfg = link.request(m.GetConfig())
         assert isinstance(cfg, m.Config)
         link.request(m.SetConfig(config=dataclasses.replace(cfg.config, sample_rate_hz=500)))
         deadline = time.monotonic() + 2.0
         while time.monotonic() < deadline:
-            link.request(m.Heartbeat())
+            link.keepalive()
             time.sleep(0.02)
         link.request(m.SetConfig(config=dataclasses.replace(cfg.config, sample_rate_hz=0)))
         time.sleep(0.2)
@@ -126,3 +127,65 @@ def test_every_telemetry_gap_is_counted_at_ber_1e3(sim: SimDevice) -> None:
     assert st["crc_errors"] + st["framing_errors"] > 0
 
 
+
+
+def test_timings_follow_from_the_watchdog_and_are_checked() -> None:
+    for watchdog_s in (0.5, 2.0, 60.0):
+        t = LinkTiming.for_watchdog(watchdog_s)
+        t.check()
+        assert t.keepalive_s == pytest.approx(0.1)  # the shortest watchdog the schema allows, / 5
+        assert t.rto_max_s == pytest.approx(min(2.0, watchdog_s / 4))
+        assert t.budget_s == watchdog_s
+    with pytest.raises(ValueError, match=r"heartbeat timeout 0\.2 s: the device allows at least 0\.5 s"):
+        LinkTiming.for_watchdog(0.2)
+    bad = LinkTiming(watchdog_s=0.5, keepalive_s=0.3, rto_max_s=0.5, budget_s=0.1)
+    with pytest.raises(ValueError) as info:
+        bad.check()
+    assert "fewer than 5 tries" in str(info.value) and "fewer than 4 tries" in str(info.value)
+    assert "give up after 0.1 s, before the watchdog's 0.5 s" in str(info.value)
+
+
+class SilentPort:
+    """A port whose device never answers: records what the host writes, and when."""
+
+    def __init__(self) -> None:
+        self.writes: list[tuple[float, bytes]] = []
+        self.in_waiting = 0
+
+    def read(self, size: int = 1) -> bytes:
+        time.sleep(0.005)
+        return b""
+
+    def write(self, data: bytes) -> int:
+        self.writes.append((time.monotonic(), bytes(data)))
+        return len(data)
+
+    def close(self) -> None:
+        pass
+
+
+def test_heartbeats_keep_flowing_while_a_command_retries() -> None:
+    """The keepalive has its own path: a command retrying on a dead link does not hold it back, and the
+    command is retried for the whole watchdog budget before it gives up."""
+    port = SilentPort()
+    link = Link(port)
+    link.set_timing(LinkTiming.for_watchdog(0.5))
+    dev = Device(link)
+    dev.start_heartbeat()
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(LinkTimeout, match="GET_STATUS: no reply after"):
+            link.request(m.GetStatus())
+        t1 = time.monotonic()
+    finally:
+        dev.stop_heartbeat()
+        link.close()
+    assert t1 - t0 >= 0.5
+    beat = encode_frame(m.Heartbeat(), 0)
+    status_frames = [t for t, w in port.writes if w != beat]
+    beats_during = [t for t, w in port.writes if w == beat and t0 <= t <= t1]
+    assert len(status_frames) >= 9  # retries + 1 tries, and more while inside the budget
+    assert len(beats_during) >= 2, port.writes
+    assert link.stats.heartbeats == sum(w == beat for _, w in port.writes)
+    with pytest.raises(ValueError, match="HEARTBEAT is not answered: use keepalive"):
+        link.request(m.Heartbeat())

@@ -13,10 +13,12 @@ import numpy as np
 import pytest
 
 from jamrig.campaign import load_campaign, parse_campaign
+from jamrig.campaign.collector import CycleInterrupted
 from jamrig.campaign.control import RunControl
 from jamrig.campaign.runner import run_campaign
 from jamrig.campaign.session import Session
 from jamrig.link.faults import FaultSpec
+from jamrig.protocol import messages as m
 from jamrig.recording import read_recording
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -102,6 +104,9 @@ def test_device_fault_interrupts_the_run_and_resume_finishes_it(tmp_path: Path) 
 
     result = run_campaign(c, out, backend="sim", on_session=break_pump)
     assert result.ended.startswith("interrupted") and "pressure_timeout" in result.ended
+    # the operator reads what the fault means, its values and what to do, not just its name
+    assert "target vacuum not reached in time (vacuum in Pa: " in result.ended, result.ended
+    assert "what to do: the target was not reached: look for a leak" in result.ended
     rec = read_recording(out)
     assert rec.cycles[-1].status == "faulted" and rec.cycles[-1].fault == "pressure_timeout"
     assert not rec.complete()
@@ -296,3 +301,18 @@ def test_resuming_a_complete_recording_does_not_contact_the_rig(tmp_path: Path) 
     _pretend_recorded_on(out, "serial", str(tmp_path / "no-such-port"))  # a connection attempt would fail
     again = run_campaign(None, out, resume=True)
     assert again.ended == "complete" and again.cycles == []
+
+
+def test_a_command_refused_for_a_latched_fault_names_the_fault_and_the_fix() -> None:
+    camp = parse_campaign(quick("[20.0]", 1))
+    with Session.connect("sim", camp) as s:
+        s.backend.sim.inject(estop=True)
+        deadline = time.monotonic() + 5.0
+        while s.device.status().state != m.State.FAULTED:
+            assert time.monotonic() < deadline, "the e-stop did not fault the simulated device"
+            time.sleep(0.02)
+        with pytest.raises(CycleInterrupted) as info:
+            s.run_cycle(20.0)
+    reason = info.value.reason
+    assert reason.startswith("device refused RUN_CYCLE: faulted: device fault estop: emergency stop input active")
+    assert "what to do: the emergency stop is pressed: release it once the rig is safe" in reason

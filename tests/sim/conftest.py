@@ -12,15 +12,20 @@ from jamrig.sim import Effects, RigParams, SimDevice
 
 @pytest.fixture
 def connect() -> Iterator[Callable[..., tuple[SimDevice, Client]]]:
-    """connect(rig=..., effects=..., heartbeat_s=..., **SimDevice kwargs) -> (device, client)."""
+    """connect(rig=..., effects=..., heartbeat_s=..., hello=True, **SimDevice kwargs) -> (device, client).
+
+    hello: the client says HELLO with this schema's hash first (the device refuses motion, vacuum and
+    configuration before it)."""
     opened: list[tuple[SimDevice, Client]] = []
 
     def make(rig: RigParams | None = None, effects: Effects | None = None, heartbeat_s: float | None = 0.3,
-             **kw: object) -> tuple[SimDevice, Client]:
+             hello: bool = True, **kw: object) -> tuple[SimDevice, Client]:
         dev = SimDevice(rig or RigParams(), effects or Effects(), **kw)  # type: ignore[arg-type]
         port = dev.start()
         client = Client(port, heartbeat_s=heartbeat_s)
         opened.append((dev, client))
+        if hello:
+            client.info()
         return dev, client
 
     yield make

@@ -33,7 +33,7 @@ def assert_safe(st: m.Status) -> None:
 
 def test_handshake_info(connect) -> None:
     _, c = connect()
-    info = c.request(m.Hello())
+    info = c.request(m.Hello(schema_hash=m.SCHEMA_HASH))
     assert isinstance(info, m.Info)
     assert (info.protocol_version, info.schema_hash) == (m.PROTOCOL_VERSION, m.SCHEMA_HASH)
     assert (info.fw_major, info.fw_minor, info.fw_patch) == (0, 1, 0)
@@ -55,7 +55,7 @@ def test_config_set_get_and_bad_values(connect) -> None:
     base = {k: getattr(new, k) for k in m.DeviceConfig.LIMITS}
     for bad in (dict(hx711_rate_hz=40), dict(sample_rate_hz=521), dict(steps_per_mm=0), dict(travel_um=999)):
         assert nak(c.request(m.SetConfig(config=m.DeviceConfig(**{**base, **bad})))) == m.NakCode.BAD_VALUE
-    info = c.request(m.Hello())
+    info = c.request(m.Hello(schema_hash=m.SCHEMA_HASH))
     assert isinstance(info, m.Info) and info.travel_um == new.travel_um
 
 
@@ -80,7 +80,7 @@ def test_nak_precedence(connect) -> None:
     c.wait_event(lambda e: isinstance(e, m.Fault) and e.code == m.FaultCode.ESTOP, 5.0)
     assert nak(c.request(m.Move(target_um=10**9, speed_um_s=0))) == m.NakCode.FAULTED
     assert nak(c.request(m.SetVacuum(target_pa=10**6))) == m.NakCode.FAULTED
-    for ok in (m.GetConfig(), m.Heartbeat(), m.Vent(), m.Abort()):
+    for ok in (m.GetConfig(), m.Vent(), m.Abort()):
         assert not isinstance(c.request(ok), m.Nak)
     assert c.status().state == m.State.FAULTED  # ABORT does not clear a fault
     dev.inject(estop=False)
@@ -131,7 +131,7 @@ def run_cycle(dev: SimDevice, c: Client, timeout_s: float = 30.0,
 
 def test_full_cycle_phases_in_order_and_result(connect) -> None:
     dev, c = connect(rig=RigParams(grain_type="matte", roughness_rms_um=0.458), seed=2)
-    c.request(m.Hello())
+    c.request(m.Hello(schema_hash=m.SCHEMA_HASH))
     seq_before = len(c.got.events)
     events, res = run_cycle(dev, c, target_vacuum_pa=40000, cycle_id=7)
     phases = [(e.phase, e.entered) for e in events if isinstance(e, m.PhaseEvent)]
@@ -159,7 +159,7 @@ def test_full_cycle_phases_in_order_and_result(connect) -> None:
 @pytest.mark.parametrize("phase", [1, 2, 3, 4, 5, 6])
 def test_abort_from_each_phase_reaches_the_safe_state(connect, phase: int) -> None:
     _, c = connect(max_speed_factor=20.0)
-    c.configure(hx711_rate_hz=10, heartbeat_timeout_ms=0)
+    c.configure(hx711_rate_hz=10, heartbeat_timeout_ms=60000)
     since = len(c.got.events)
     assert isinstance(c.request(m.RunCycle(params=cycle_params(conditioning_pulses=1, cycle_id=3))), m.Ack)
     c.wait_event(lambda e: isinstance(e, m.PhaseEvent) and e.phase == phase and e.entered == 1, 20.0, since)
@@ -184,7 +184,7 @@ def _expect_fault(c: Client, code: int, since: int, timeout_s: float = 10.0) -> 
 
 def test_pump_failure_gives_pressure_timeout_and_ends_the_cycle(connect) -> None:
     dev, c = connect()
-    c.configure(pressure_timeout_ms=1000, heartbeat_timeout_ms=0)
+    c.configure(pressure_timeout_ms=1000, heartbeat_timeout_ms=60000)
     dev.inject(pump_failure=True)
     since = len(c.got.events)
     c.request(m.RunCycle(params=cycle_params(cycle_id=4)))
@@ -238,14 +238,14 @@ def test_estop(connect) -> None:
 
 def test_heartbeat_loss_on_the_wall_clock(connect) -> None:
     dev, c = connect(heartbeat_s=None)
-    c.configure(heartbeat_timeout_ms=300)
+    c.configure(heartbeat_timeout_ms=500)
     since = len(c.got.events)
-    c.request(m.Hello())
+    c.request(m.Hello(schema_hash=m.SCHEMA_HASH))
     t0 = time.monotonic()
     f = _expect_fault(c, m.FaultCode.HEARTBEAT_LOST, since, timeout_s=5.0)
     wall = time.monotonic() - t0
-    assert f.value_a >= 300
-    assert 0.25 < wall < 2.0  # measured on the wall clock, not the accelerated one
+    assert f.value_a >= 500
+    assert 0.45 < wall < 2.5  # measured on the wall clock, not the accelerated one
     # with heartbeats the link stays up for longer than the timeout
     dev.inject()
     c.request(m.ClearFault())
@@ -268,7 +268,7 @@ def _collect(c: Client, n_samples: int, timeout_s: float = 20.0) -> list[m.Sampl
 
 def test_telemetry_without_gaps_at_500_hz_at_1_mbaud(connect) -> None:
     _, c = connect(baud=1_000_000)
-    c.configure(sample_rate_hz=500, heartbeat_timeout_ms=0)
+    c.configure(sample_rate_hz=500, heartbeat_timeout_ms=60000)
     batches = _collect(c, 3000)
     counters = [b.first_counter + i for b in batches for i in range(len(b.samples))]
     assert counters == list(range(counters[0], counters[0] + len(counters)))
@@ -279,13 +279,13 @@ def test_telemetry_without_gaps_at_500_hz_at_1_mbaud(connect) -> None:
 
 def test_500_hz_fits_115200_but_not_57600_where_drops_are_counted(connect) -> None:
     _, c = connect(baud=115200)
-    c.configure(sample_rate_hz=500, heartbeat_timeout_ms=0)
+    c.configure(sample_rate_hz=500, heartbeat_timeout_ms=60000)
     batches = _collect(c, 1500)
     assert batches[-1].dropped_total == 0
     _, c = connect(baud=57600)
-    c.configure(sample_rate_hz=500, heartbeat_timeout_ms=0)
+    c.configure(sample_rate_hz=500, heartbeat_timeout_ms=60000)
     _collect(c, 1500)
-    c.configure(sample_rate_hz=10, heartbeat_timeout_ms=0)  # slow down: the line catches up
+    c.configure(sample_rate_hz=10, heartbeat_timeout_ms=60000)  # slow down: the line catches up
     t_end = time.monotonic() + 0.5
     while time.monotonic() < t_end:
         c.poll(0.02)
@@ -303,7 +303,7 @@ def test_500_hz_fits_115200_but_not_57600_where_drops_are_counted(connect) -> No
 
 def test_smoke_campaign_speed_and_peaks_match_the_truth(connect) -> None:
     dev, c = connect(rig=RigParams(), seed=11)
-    c.request(m.Hello())
+    c.request(m.Hello(schema_hash=m.SCHEMA_HASH))
     t0, v0 = time.monotonic(), dev.virtual_s
     results = []
     for i, sp in enumerate((20000, 40000, 20000, 40000)):

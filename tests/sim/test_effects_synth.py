@@ -157,7 +157,8 @@ def test_membrane_fatigue_decays_with_the_cycle_count() -> None:
 
 
 def _plant_peak(rig: RigParams, eff: Effects, target_pa: int, lift_um_s: int = 1000) -> float:
-    fw = SimFirmware(rig, eff, seed=5)
+    fw = SimFirmware(rig, eff, seed=5, wall_clock=lambda: 0.0)  # no host silence: the watchdog never trips
+    fw.feed(encode_frame(m.Hello(schema_hash=m.SCHEMA_HASH), 0))
     fw.feed(encode_frame(m.RunCycle(params=cycle_params(target_vacuum_pa=target_pa, lift_speed_um_s=lift_um_s)), 1))
     while True:
         fw.tick()

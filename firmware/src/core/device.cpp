@@ -193,7 +193,7 @@ void Device::dispatch(const Command& c) {
   const proto::FrameView& f = c.frame;
   cmd_id_ = f.msg_id;
   switch (f.msg_id) {
-    case proto::Hello::kId: return run<proto::Hello>(f);
+    case proto::Hello::kId: return hello(f);
     case proto::GetConfig::kId: return run<proto::GetConfig>(f);
     case proto::SetConfig::kId: return run<proto::SetConfig>(f);
     case proto::Home::kId: return run<proto::Home>(f);
@@ -206,11 +206,24 @@ void Device::dispatch(const Command& c) {
     case proto::Heartbeat::kId: return run<proto::Heartbeat>(f);
     case proto::GetStatus::kId: return run<proto::GetStatus>(f);
     case proto::ClearFault::kId: return run<proto::ClearFault>(f);
+    case proto::Bye::kId: return run<proto::Bye>(f);
     default: return nak(proto::NakCode::unknown_command);  // a device-to-host id
   }
 }
 
+// HELLO is answered whatever its length (a host of another schema learns this device's hash from
+// INFO); only a 4-byte payload equal to this schema's hash opens the gate and arms the watchdog.
+void Device::hello(const proto::FrameView& f) {
+  proto::Hello m;
+  linked_ = proto::unpack_payload(f.payload, f.payload_len, m) && m.schema_hash == proto::kSchemaHash;
+  handle(m);
+}
+
 bool Device::gate(uint8_t id) {
+  if (!linked_ && proto::needs_hello(id)) {
+    nak(proto::NakCode::no_hello);
+    return false;
+  }
   if (state_ == proto::State::faulted && !proto::allowed_when_faulted(id)) {
     nak(proto::NakCode::faulted);
     return false;
@@ -223,7 +236,6 @@ bool Device::gate(uint8_t id) {
 }
 
 void Device::handle(const proto::Hello&) {
-  hb_armed_ = true;
   ++executed_;
   proto::Info i;
   i.protocol_version = proto::kProtocolVersion;
@@ -330,10 +342,6 @@ void Device::handle(const proto::Abort&) {
   if (state_ != proto::State::faulted) state_ = proto::State::idle;
 }
 
-void Device::handle(const proto::Heartbeat&) {
-  ack();
-}
-
 void Device::handle(const proto::GetStatus&) {
   ++executed_;
   proto::Status s;
@@ -359,6 +367,11 @@ void Device::handle(const proto::ClearFault&) {
     state_ = proto::State::idle;
   }
   ack();
+}
+
+void Device::handle(const proto::Bye&) {
+  handle(proto::Abort{});  // the safe state; a running cycle ends aborted
+  linked_ = false;
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -444,7 +457,7 @@ void Device::poll(uint32_t now_us) {
     static_assert(proto::device::kLimitAllowanceUm % 1000u == 0, "the allowance is whole millimetres");
     in.limit_zone = int32_t(cfg_.steps_per_mm) * int32_t(proto::device::kLimitAllowanceUm / 1000u);
     in.travel_steps = travel_steps_;
-    in.heartbeat_armed = hb_armed_;
+    in.heartbeat_armed = linked_;
     in.us_since_command = uint32_t(now_us - last_cmd_us_);
     in.overloaded = fresh_load_ && load_.overloaded();  // judged on each new conversion
     in.load_counts = load_.counts();

@@ -57,12 +57,12 @@ class Device {
   JAMRIG_NOINLINE void handle(const proto::Vent& m);
   JAMRIG_NOINLINE void handle(const proto::RunCycle& m);
   JAMRIG_NOINLINE void handle(const proto::Abort& m);
-  JAMRIG_NOINLINE void handle(const proto::Heartbeat& m);
   JAMRIG_NOINLINE void handle(const proto::GetStatus& m);
   JAMRIG_NOINLINE void handle(const proto::ClearFault& m);
+  JAMRIG_NOINLINE void handle(const proto::Bye& m);
   template <class M>
-  void handle(const M&) {}
-  // NAK precedence after bad_length: faulted, then busy; false when the command was refused.
+  void handle(const M&) {}  // HEARTBEAT: the pass that read it restarted the watchdog; nothing else
+  // NAK precedence after bad_length: no_hello, faulted, then busy; false when the command was refused.
   bool gate(uint8_t id);  // device-to-host messages never reach here (NAKed before decoding)
 
  private:
@@ -70,6 +70,7 @@ class Device {
   enum class Op : uint8_t { none, home, tare, move };
 
   JAMRIG_NOINLINE void dispatch(const Command& c);
+  void hello(const proto::FrameView& f);
   template <class M>
   void run(const proto::FrameView& f);
   JAMRIG_NOINLINE void ack();
@@ -115,7 +116,7 @@ class Device {
   bool reset_reported_;
   bool homed_;
   bool motor_on_;
-  bool hb_armed_;
+  bool linked_;  // a HELLO with this schema's hash and no BYE since: commands open, watchdog armed
   bool vacuum_waiting_;
   bool fresh_load_;
   bool limit_;

@@ -29,7 +29,7 @@ bool check_faults(const FaultInputs& in, const proto::DeviceConfig& cfg, FaultIn
   // Times compare in microseconds (a division per pass would cost the Uno 40 us each).
   if (in.us_since_conversion >= (proto::device::kConversionTimeoutMs + 1u) * 1000u)
     return set(out, proto::FaultCode::load_cell_timeout, int32_t(in.us_since_conversion / 1000u), 0);
-  if (in.heartbeat_armed && cfg.heartbeat_timeout_ms > 0 &&
+  if (in.heartbeat_armed &&
       in.us_since_command >= (uint32_t(cfg.heartbeat_timeout_ms) + 1u) * 1000u)
     return set(out, proto::FaultCode::heartbeat_lost, int32_t(in.us_since_command / 1000u), 0);
   return false;

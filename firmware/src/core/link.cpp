@@ -7,7 +7,7 @@ namespace core {
 // The schema's ids are three contiguous runs; a native test compares this with message_name()
 // for all 256 ids (message_name's string table would cost 300 bytes of the Uno's RAM).
 bool Link::known_id(uint8_t id) {
-  return (id >= proto::msg_id::HELLO && id <= proto::msg_id::CLEAR_FAULT) ||
+  return (id >= proto::msg_id::HELLO && id <= proto::msg_id::BYE) ||
          (id >= proto::msg_id::ACK && id <= proto::msg_id::STATUS) ||
          (id >= proto::msg_id::SAMPLES && id <= proto::msg_id::LOG);
 }

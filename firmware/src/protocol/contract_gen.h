@@ -42,9 +42,9 @@ inline DeviceConfig default_config() {
   return c;
 }
 
-// Commands accepted while a fault is latched: HELLO, GET_CONFIG, VENT, ABORT, HEARTBEAT, GET_STATUS, CLEAR_FAULT.
+// Commands accepted while a fault is latched: HELLO, GET_CONFIG, VENT, ABORT, HEARTBEAT, GET_STATUS, CLEAR_FAULT, BYE.
 inline bool allowed_when_faulted(uint8_t id) {
-  return id < 16 && ((uint16_t(0x3D06u) >> id) & 1u);
+  return id < 16 && ((uint16_t(0x7D06u) >> id) & 1u);
 }
 
 // Commands refused (busy) unless the device is idle: SET_CONFIG, HOME, TARE, MOVE, RUN_CYCLE.

@@ -15,7 +15,7 @@ namespace jamrig {
 namespace proto {
 
 constexpr uint8_t kProtocolVersion = 1;
-constexpr uint32_t kSchemaHash = 0x6C89F6F6UL;
+constexpr uint32_t kSchemaHash = 0xFB883D97UL;
 constexpr size_t kHeaderBytes = 3;
 constexpr size_t kCrcBytes = 2;
 constexpr size_t kMaxPayload = 120;
@@ -91,6 +91,7 @@ enum class NakCode : uint8_t {
   faulted = 5,
   not_homed = 6,
   not_tared = 7,
+  no_hello = 8,
 };
 
 // fault codes
@@ -133,6 +134,7 @@ constexpr uint8_t ABORT = 0x0A;
 constexpr uint8_t HEARTBEAT = 0x0B;
 constexpr uint8_t GET_STATUS = 0x0C;
 constexpr uint8_t CLEAR_FAULT = 0x0D;
+constexpr uint8_t BYE = 0x0E;
 constexpr uint8_t ACK = 0x80;
 constexpr uint8_t NAK = 0x81;
 constexpr uint8_t INFO = 0x82;
@@ -292,6 +294,7 @@ inline bool in_range(const DeviceConfig& v) {
          int64_t(v.pressure_tolerance_pa) <= 20000LL &&
          int64_t(v.pressure_timeout_ms) >= 100LL &&
          int64_t(v.pressure_timeout_ms) <= 60000LL &&
+         int64_t(v.heartbeat_timeout_ms) >= 500LL &&
          int64_t(v.heartbeat_timeout_ms) <= 60000LL &&
          int64_t(v.sample_rate_hz) <= 10000LL &&
          int64_t(v.load_counts_per_n) >= -10000000LL &&
@@ -404,30 +407,31 @@ void for_each_field(const CycleParams& v, const char* prefix, F& f) {
   f(prefix, "cycle_id", int64_t(v.cycle_id));
 }
 
-// handshake; the device answers INFO
+// handshake; the device answers INFO, and accepts motion, vacuum and configuration commands only once the hash matches its own
 struct Hello {
   static constexpr uint8_t kId = 0x01;
-  static constexpr size_t kFixedSize = 0;
-  static constexpr size_t kMaxSize = 0;  // largest payload
+  static constexpr size_t kFixedSize = 4;
+  static constexpr size_t kMaxSize = 4;  // largest payload
+  uint32_t schema_hash;
 };
 
 // Writes the payload to p (at least kMaxPayload bytes); returns its length.
 inline size_t pack_payload(const Hello& v, uint8_t* p) {
-  (void)v; (void)p;
-  return 0;
+  put_u32(p + 0, static_cast<uint32_t>(v.schema_hash));
+  return 4;
 }
 
 // Reads a payload of n bytes; false when the length does not fit.
 inline bool unpack_payload(const uint8_t* p, size_t n, Hello& v) {
-  if (n != 0) return false;
-  (void)p; (void)v;
+  if (n != 4) return false;
+  v.schema_hash = static_cast<uint32_t>(get_u32(p + 0));
   return true;
 }
 
 // Calls f(prefix, name, value) for every field (f(name, text, len) for text; arrays by item).
 template <class F>
 void for_each_field(const Hello& v, F& f) {
-  (void)v; (void)f;
+  f("", "schema_hash", int64_t(v.schema_hash));
 }
 
 // read the configuration
@@ -714,7 +718,7 @@ void for_each_field(const Abort& v, F& f) {
   (void)v; (void)f;
 }
 
-// keeps the link alive; the device trips heartbeat_lost without it
+// keeps the link alive; not answered and not a reliable command (the host sends it on its own timer with seq 0)
 struct Heartbeat {
   static constexpr uint8_t kId = 0x0B;
   static constexpr size_t kFixedSize = 0;
@@ -789,6 +793,32 @@ inline bool unpack_payload(const uint8_t* p, size_t n, ClearFault& v) {
 // Calls f(prefix, name, value) for every field (f(name, text, len) for text; arrays by item).
 template <class F>
 void for_each_field(const ClearFault& v, F& f) {
+  (void)v; (void)f;
+}
+
+// the host disconnects: the safe state, the watchdog disarmed, HELLO needed again
+struct Bye {
+  static constexpr uint8_t kId = 0x0E;
+  static constexpr size_t kFixedSize = 0;
+  static constexpr size_t kMaxSize = 0;  // largest payload
+};
+
+// Writes the payload to p (at least kMaxPayload bytes); returns its length.
+inline size_t pack_payload(const Bye& v, uint8_t* p) {
+  (void)v; (void)p;
+  return 0;
+}
+
+// Reads a payload of n bytes; false when the length does not fit.
+inline bool unpack_payload(const uint8_t* p, size_t n, Bye& v) {
+  if (n != 0) return false;
+  (void)p; (void)v;
+  return true;
+}
+
+// Calls f(prefix, name, value) for every field (f(name, text, len) for text; arrays by item).
+template <class F>
+void for_each_field(const Bye& v, F& f) {
   (void)v; (void)f;
 }
 
@@ -1321,6 +1351,12 @@ DecodeError visit_payload(uint8_t id, const uint8_t* p, size_t n, V& visitor) {
       visitor(m);
       return DecodeError::ok;
     }
+    case Bye::kId: {
+      Bye m;
+      if (!unpack_payload(p, n, m)) return DecodeError::bad_length;
+      visitor(m);
+      return DecodeError::ok;
+    }
     case Ack::kId: {
       Ack m;
       if (!unpack_payload(p, n, m)) return DecodeError::bad_length;
@@ -1401,6 +1437,7 @@ inline const char* message_name(uint8_t id) {
     case 0x0B: return "HEARTBEAT";
     case 0x0C: return "GET_STATUS";
     case 0x0D: return "CLEAR_FAULT";
+    case 0x0E: return "BYE";
     case 0x80: return "ACK";
     case 0x81: return "NAK";
     case 0x82: return "INFO";

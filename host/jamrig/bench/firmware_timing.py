@@ -15,6 +15,7 @@ from jamrig.hil.timing import (
     PIN_PUMP,
     PIN_VENT,
     TimingRun,
+    as_host_sends,
     at_s,
     device_info,
     firmware_elf,
@@ -78,7 +79,7 @@ def script(rate_hz: int, seed: int = 9) -> tuple[list[tuple[int, bytes]], list[M
             cmds.append((at_s(c), kind))
             kind = "vent" if kind == "set_vacuum" else "set_vacuum"
         c += 0.011 + rng.random() * 0.013
-    return frames, moves, cmds
+    return as_host_sends(frames, t), moves, cmds
 
 
 def step_jitter(run: TimingRun, mv: Move) -> tuple[float, float, float, int]:

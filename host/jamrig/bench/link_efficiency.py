@@ -11,6 +11,7 @@ from jamrig.hil.timing import (
     BASE_CONFIG,
     F_CPU,
     TimingRun,
+    as_host_sends,
     at_s,
     build_timing,
     device_info,
@@ -59,7 +60,7 @@ def stream(baud: int, seconds: float | None = None) -> Stream:
     at_max = dataclasses.replace(BASE_CONFIG, sample_rate_hz=rate)
     script = [(at_s(0.05), frame(m.SetConfig(config=dataclasses.replace(at_max, sample_rate_hz=rate + 1)), 1)),
               (at_s(0.10), frame(m.SetConfig(config=at_max), 2))]
-    run: TimingRun = run_timing(elf, seconds, script, quiet=True)
+    run: TimingRun = run_timing(elf, seconds, as_host_sends(script, seconds), quiet=True)
     frames = run.frames()
     replies = {f.seq: f.message for _, f in frames if not isinstance(f.message, m.Samples)}
     if not isinstance(replies.get(2), m.Ack):
@@ -103,9 +104,9 @@ def cycle_script(rate_hz: int) -> list[tuple[int, bytes]]:
     out = [(at_s(0.05), frame(m.SetConfig(config=config), nxt())), (at_s(0.10), frame(m.Home(), nxt())),
            (at_s(1.0), frame(m.Move(target_um=20000, speed_um_s=10000), nxt())),
            (at_s(3.5), frame(m.Move(target_um=15000, speed_um_s=1000), nxt()))]
-    for k in range(3, 90):
-        out.append((at_s(k / 10), frame(m.GetStatus() if k % 5 == 0 else m.Heartbeat(), nxt())))
-    return out
+    for k in range(3, 90, 5):
+        out.append((at_s(k / 10), frame(m.GetStatus(), nxt())))
+    return as_host_sends(out, CYCLE_S)
 
 
 def cycle_losses(baud: int, rate_hz: int) -> tuple[int, int]:

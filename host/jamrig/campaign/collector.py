@@ -13,6 +13,7 @@ from jamrig.campaign.control import RunControl
 from jamrig.link import Link, LinkError
 from jamrig.link.link import Received
 from jamrig.protocol import messages as m
+from jamrig.protocol.explain import explain_fault
 from jamrig.samples import row_of
 
 
@@ -61,6 +62,12 @@ def event_dict(msg: m.Message, t0_us: int | None) -> dict:
             with contextlib.suppress(ValueError):
                 d[key + "_name"] = enum(d[key]).name.lower()
     return d
+
+
+def _fault_reason(fault: str, raw: RawCycle) -> str:
+    """The fault as the operator reads it, with the values of the FAULT event when it arrived."""
+    ev = next((e for e in reversed(raw.events) if e.get("kind") == "FAULT" and e.get("code_name") == fault), {})
+    return "device fault " + explain_fault(fault, ev.get("value_a"), ev.get("value_b")).sentence
 
 
 class CycleCollector:
@@ -124,7 +131,7 @@ class CycleCollector:
                 raw.events.append({"kind": "cycle_result_lost", "state": int(st.state)})
                 if st.state == m.State.FAULTED:
                     fault = self._code_name(m.FaultCode, st.fault, "STATUS.fault")
-                    raise CycleInterrupted("faulted", f"device fault: {fault}", fault)
+                    raise CycleInterrupted("faulted", _fault_reason(fault, raw), fault)
                 if abort_sent_s is not None:
                     raise CycleInterrupted("aborted", "cycle aborted", "aborted")
                 return raw
@@ -141,7 +148,7 @@ class CycleCollector:
                 fault = self._code_name(m.FaultCode, raw.result.fault, "CYCLE_RESULT.fault")
                 if status == m.CycleStatus.ABORTED:
                     raise CycleInterrupted("aborted", "cycle aborted", fault)
-                raise CycleInterrupted("faulted", f"device fault: {fault}", fault)
+                raise CycleInterrupted("faulted", _fault_reason(fault, raw), fault)
 
     def _code_name(self, enum: type, value: int, where: str) -> str:
         """The enum name of a device value; an undefined one is a counted protocol error, named by its number."""

@@ -19,10 +19,11 @@ from jamrig.campaign.config import Campaign, CampaignError, parse_campaign
 from jamrig.campaign.control import RunControl
 from jamrig.campaign.plan import PlannedCycle, plan_to_json
 from jamrig.device import Device, DeviceInfo
-from jamrig.link import Link, LinkError, NakError
+from jamrig.link import Link, LinkError, LinkTiming, NakError
 from jamrig.link.faults import FaultSpec, FaultyPort
 from jamrig.protocol import contract
 from jamrig.protocol import messages as m
+from jamrig.protocol.explain import explain_fault
 from jamrig.recording import CycleData, RecordingWriter, RunMeta
 from jamrig.samples import Calib, to_physical
 
@@ -150,6 +151,8 @@ class Session:
         return s
 
     def handshake(self) -> DeviceInfo:
+        """HELLO, with the keepalive already running: HELLO arms the device's watchdog."""
+        self.device.start_heartbeat()
         self.info = self.device.hello()
         return self.info
 
@@ -164,9 +167,10 @@ class Session:
             self.device.clear_fault()
         self.device.set_config(cfg)
         self.config = self.device.get_config()
-        hb = contract.physical(cfg, "heartbeat_timeout_ms")
-        if hb > 0:
-            self.device.start_heartbeat(max(0.05, hb / 4))
+        if self.config.heartbeat_timeout_ms != cfg.heartbeat_timeout_ms:
+            raise LinkError(f"device reports a {self.config.heartbeat_timeout_ms} ms watchdog after being set to "
+                            f"{cfg.heartbeat_timeout_ms} ms")
+        self.link.set_timing(LinkTiming.for_watchdog(contract.physical(self.config, "heartbeat_timeout_ms")))
         return self.config
 
     @property
@@ -220,7 +224,7 @@ class Session:
             collector.collect(params.cycle_id, raw, self.device.abort, self.device.status)
         except (CycleInterrupted, LinkError) as exc:
             if isinstance(exc, NakError):
-                exc = CycleInterrupted("interrupted", str(exc))
+                exc = CycleInterrupted("interrupted", self._refusal(exc))
             elif isinstance(exc, LinkError):
                 exc = CycleInterrupted("interrupted", f"link lost: {exc}")
             self.device.safe_state()
@@ -247,6 +251,16 @@ class Session:
             if st.state != m.State.IDLE:
                 raise
             self.device.run_cycle(params)
+
+    def _refusal(self, exc: NakError) -> str:
+        """A refusal as the operator reads it: for a latched fault, which one, what it means and what to do."""
+        if exc.code != m.NakCode.FAULTED:
+            return f"{exc}: {contract.NAK_TEXT.get(exc.code, '')}"
+        try:
+            st = self.device.status()
+        except LinkError:
+            return f"{exc} (the fault could not be read: the link failed)"
+        return f"{exc}: device fault {explain_fault(st.fault).sentence}"
 
     def _journal_rows(self, rows: list) -> None:
         if self.writer is not None:
@@ -291,7 +305,7 @@ class Session:
             if self.link.alive:
                 self.device.safe_state()
                 with contextlib.suppress(LinkError):
-                    self.device.disarm_watchdog()
+                    self.device.bye()
         finally:
             self.link.close()
             self.backend.close()

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import re
-from dataclasses import dataclass
-
 from jamrig.link.probe import is_safe
-from jamrig.protocol import contract
 from jamrig.protocol import messages as m
+from jamrig.protocol.explain import FaultMeaning, explain_fault
 
-__all__ = ["PHASE_COLORS", "PHASE_NAMES", "RIG_FLAGS", "explain_fault", "flags_text", "is_safe", "phase_name"]
+__all__ = ["PHASE_COLORS", "PHASE_NAMES", "RIG_FLAGS", "FaultMeaning", "explain_fault", "flags_text", "is_safe",
+           "phase_name"]
 
 PHASE_NAMES: dict[int, str] = {int(p): p.name.lower() for p in m.Phase}
 
@@ -51,40 +49,3 @@ def flags_text(flags: int) -> str:
     if m.Flag.TARED in f:
         parts.append("tared")
     return " · ".join(parts)
-
-
-@dataclass(frozen=True)
-class FaultMeaning:
-    """A fault as the operator reads it: its name, what it means, and its two values labelled."""
-
-    name: str
-    meaning: str
-    details: str
-
-    @property
-    def headline(self) -> str:
-        return f"FAULT {self.name}: {self.meaning}"
-
-
-def fault_name(code: int | str) -> str:
-    if isinstance(code, str):
-        return code
-    try:
-        return m.FaultCode(code).name.lower()
-    except ValueError:
-        return f"unknown fault {code}"
-
-
-def explain_fault(code: int | str, value_a: int | None = None, value_b: int | None = None) -> FaultMeaning:
-    """Meaning from the schema's fault doc (contract.FAULT_TEXT); the '(value_a = …)' note becomes labelled
-    values."""
-    name = fault_name(code)
-    number = next((int(c) for c in m.FaultCode if c.name.lower() == name), None)
-    doc = contract.FAULT_TEXT.get(number, "") if number is not None else ""
-    meaning = re.sub(r"\s*\(value_[ab] .*\)\s*$", "", doc) or name.replace("_", " ")
-    labels = dict(re.findall(r"value_([ab]) = ([^,)]+)", doc))
-    details = []
-    for key, value in (("a", value_a), ("b", value_b)):
-        if value is not None and key in labels:
-            details.append(f"{labels[key].strip()}: {value}")
-    return FaultMeaning(name, meaning, ", ".join(details))

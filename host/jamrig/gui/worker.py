@@ -242,7 +242,7 @@ def probe_device(backend: str, port: str | None, campaign: Campaign | None) -> t
             dev = Device(link)
             info = dev.hello()
             state = RigState.from_status(dev.status())
-            dev.disarm_watchdog()
+            dev.bye()
             return info, state
     finally:
         be.close()
@@ -257,7 +257,7 @@ def clear_device_fault(backend: str, port: str | None, campaign: Campaign | None
             dev.hello()
             dev.clear_fault()
             dev.vent()
-            dev.disarm_watchdog()
+            dev.bye()
             return RigState.from_status(dev.status())
     finally:
         be.close()

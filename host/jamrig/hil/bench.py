@@ -16,11 +16,12 @@ from jamrig.sim import RigParams
 SMOKE = REPO / "tests" / "hil" / "smoke-hil.toml"
 
 
-def safety_figures(heartbeat_timeout_ms: int = 300) -> list[Figure]:
+def safety_figures(heartbeat_timeout_ms: int = 500) -> list[Figure]:
     built = ensure_built()
     with HilDevice(RigParams(contact_depth_mm=3.0, start_position_mm=2.0), seed=5, built=built) as dev:
         probe = Probe(dev.port)
         try:
+            probe.info()  # HELLO with this schema's hash opens the firmware's command gate
             timings = [abort_to_vent(dev, probe), heartbeat_to_safe(dev, probe, heartbeat_timeout_ms),
                        over_vacuum_to_vent(dev, probe)]
         finally:

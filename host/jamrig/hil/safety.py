@@ -62,7 +62,7 @@ def abort_to_vent(dev: HilDevice, probe: Probe) -> Timing:
                   ABORT_TARGET_MS)
 
 
-def heartbeat_to_safe(dev: HilDevice, probe: Probe, timeout_ms: int = 300) -> Timing:
+def heartbeat_to_safe(dev: HilDevice, probe: Probe, timeout_ms: int = 500) -> Timing:
     """Host silent while a vacuum target holds: from its last frame's last byte to the safe state.
     Leaves the device idle with its previous heartbeat timeout."""
     before = probe.config().heartbeat_timeout_ms
@@ -73,7 +73,7 @@ def heartbeat_to_safe(dev: HilDevice, probe: Probe, timeout_ms: int = 300) -> Ti
     hb, probe.heartbeat_s = probe.heartbeat_s, None
     try:
         since = len(probe.got.events)
-        probe.send(m.Heartbeat())
+        probe.send(m.Heartbeat(), 0)
         probe.wait_event(lambda e: isinstance(e, m.Fault) and e.code == m.FaultCode.HEARTBEAT_LOST, 20.0, since)
     finally:
         probe.heartbeat_s = hb

@@ -118,7 +118,7 @@ def run_timing(elf: Path, seconds: float, script: Sequence[tuple[int, bytes]], q
 def device_info(elf: Path) -> m.Info:
     """The image's INFO (HELLO 20 ms after reset, 50 ms emulated): what it advertises, e.g. the
     maximum sample rate its baud rate allows."""
-    run = run_timing(elf, 0.05, [(at_s(0.02), frame(m.Hello(), 1))], quiet=True)
+    run = run_timing(elf, 0.05, [(at_s(0.02), frame(m.Hello(schema_hash=m.SCHEMA_HASH), 1))], quiet=True)
     infos = [f.message for _, f in run.frames() if isinstance(f.message, m.Info)]
     if not infos:
         raise BuildError(f"{elf}: no INFO in reply to HELLO")
@@ -136,3 +136,16 @@ def at_s(seconds: float) -> int:
 
 def frame(msg: m.Message, seq: int) -> bytes:
     return encode_frame(msg, seq & 0xFF)
+
+
+def as_host_sends(script: Sequence[tuple[int, bytes]], seconds: float,
+                  keepalive_s: float = 0.1) -> list[tuple[int, bytes]]:
+    """The script as jamrig's host sends it: a HELLO with this schema's hash 20 ms after reset (the device
+    refuses motion, vacuum and configuration before it), then a HEARTBEAT (seq 0) every keepalive_s."""
+    out = [(at_s(0.02), frame(m.Hello(schema_hash=m.SCHEMA_HASH), 0)), *script]
+    beat = encode_frame(m.Heartbeat(), 0)
+    t = 0.02 + keepalive_s
+    while t < seconds:
+        out.append((at_s(t), beat))
+        t += keepalive_s
+    return out

@@ -14,6 +14,7 @@ import serial
 
 from jamrig.link.errors import LinkError, LinkTimeout, NakError
 from jamrig.link.stats import LinkStats
+from jamrig.protocol import contract
 from jamrig.protocol import messages as m
 from jamrig.protocol.frame import Frame, FrameError, FrameReassembler, encode_frame
 
@@ -58,14 +59,52 @@ class RetransmitTimer:
         self.rto_s = min(self.max_s, self.rto_s * 2)
 
 
+@dataclass(frozen=True, slots=True)
+class LinkTiming:
+    """The host's timings, all derived from the device's heartbeat watchdog (SPEC.md section 8, Keepalive).
+
+    keepalive_s: a HEARTBEAT this often, from the shortest watchdog any device may be configured with, so
+        four lost in a row still keep it alive; rto_max_s: the retransmission timeout's ceiling; budget_s:
+        a command is retried until it has been tried for this long (and at least `retries` + 1 times).
+    """
+
+    watchdog_s: float
+    keepalive_s: float
+    rto_max_s: float
+    budget_s: float
+
+    @classmethod
+    def for_watchdog(cls, watchdog_s: float) -> LinkTiming:
+        shortest_s = m.DeviceConfig.LIMITS["heartbeat_timeout_ms"][0] / 1000.0
+        if watchdog_s < shortest_s:
+            raise ValueError(f"heartbeat timeout {watchdog_s:g} s: the device allows at least {shortest_s:g} s")
+        return cls(watchdog_s, keepalive_s=shortest_s / 5, rto_max_s=min(2.0, watchdog_s / 4), budget_s=watchdog_s)
+
+    def check(self) -> None:
+        """The consistency SPEC.md asks for; raises ValueError naming what is off."""
+        problems = []
+        if self.keepalive_s * 5 > self.watchdog_s + 1e-9:
+            problems.append(f"keepalive every {self.keepalive_s:g} s leaves fewer than 5 tries in the watchdog")
+        if self.rto_max_s * 4 > self.watchdog_s + 1e-9:
+            problems.append(f"a {self.rto_max_s:g} s retransmission timeout leaves fewer than 4 tries in the watchdog")
+        if self.budget_s < self.watchdog_s:
+            problems.append(f"commands give up after {self.budget_s:g} s, before the watchdog's {self.watchdog_s:g} s")
+        if problems:
+            raise ValueError("link timings inconsistent with the watchdog: " + "; ".join(problems))
+
+
+DEFAULT_TIMING = LinkTiming.for_watchdog(contract.DEFAULT_CONFIG.heartbeat_timeout_ms / 1000.0)
+
+
 class Link:
     """One connection to a device.
 
     `request()` sends a command and waits for its reply (ACK, NAK or a data reply), retransmitting
-    the identical frame after an adaptive timeout up to `retries` times; the device recognises the
-    repeated sequence number and does not execute it twice. Device-initiated frames (SAMPLES and
-    events) go to `received` (a queue) or to `on_receive`. Sample-counter and event-sequence
-    gaps are counted in `stats`.
+    the identical frame after an adaptive timeout until it has been tried `retries` + 1 times and for
+    the timing's budget; the device recognises the repeated sequence number and does not execute it
+    twice. `keepalive()` sends a HEARTBEAT on a path of its own (no reply awaited, no command lock),
+    so a retrying command never delays it. Device-initiated frames (SAMPLES and events) go to
+    `received` (a queue) or to `on_receive`. Sample-counter and event-sequence gaps are counted in `stats`.
     """
 
     def __init__(
@@ -79,7 +118,8 @@ class Link:
         self.port: Any = serial.serial_for_url(port, baudrate=baudrate, timeout=0.02) if isinstance(port, str) else port
         self.retries = retries
         self.stats = LinkStats()
-        self.timer = RetransmitTimer()
+        self.timing = DEFAULT_TIMING
+        self.timer = RetransmitTimer(max_s=self.timing.rto_max_s)
         self.received: queue.Queue[Received] = queue.Queue()
         self.on_receive = on_receive
         self.last_rx_host_t_s = time.monotonic()
@@ -100,10 +140,25 @@ class Link:
 
     # ------------------------------------------------------------------ public
 
+    def set_timing(self, timing: LinkTiming) -> None:
+        """Timings for the watchdog the device was configured with (checked for consistency)."""
+        timing.check()
+        self.timing = timing
+        self.timer.max_s = timing.rto_max_s
+        self.timer.rto_s = min(self.timer.rto_s, timing.rto_max_s)
+
+    def keepalive(self) -> None:
+        """One HEARTBEAT (seq 0, not answered); raises LinkError when the port failed."""
+        self._check_open()
+        self._write(encode_frame(m.Heartbeat(), 0))
+        self.stats.add(heartbeats=1)
+
     def request(self, message: m.Message, *, retries: int | None = None) -> m.Message:
         """Sends a command and returns its reply; raises NakError, LinkTimeout or LinkError."""
         if message.DIRECTION != "host_to_device":
             raise ValueError(f"{message.NAME} is not a command")
+        if message.REPLY == "none":
+            raise ValueError(f"{message.NAME} is not answered: use keepalive()")
         retries = self.retries if retries is None else retries
         with self._cmd_lock:
             self._check_open()
@@ -114,7 +169,9 @@ class Link:
                 self._pending, self._reply = (seq, message.ID), None
             self.stats.add(commands=1)
             try:
-                for attempt in range(retries + 1):
+                first_s = time.monotonic()
+                attempt = 0
+                while attempt <= retries or time.monotonic() - first_s < self.timing.budget_s:
                     sent_s = time.monotonic()
                     self._write(wire)
                     if attempt:
@@ -127,8 +184,10 @@ class Link:
                             self.stats.rtt_s = rtt
                         return self._check_reply(message, reply.message)
                     self.timer.backoff()
+                    attempt += 1
                 self.stats.add(timeouts=1)
-                raise LinkTimeout(f"{message.NAME}: no reply after {retries + 1} attempts")
+                raise LinkTimeout(f"{message.NAME}: no reply after {attempt} attempts in "
+                                  f"{time.monotonic() - first_s:.1f} s")
             finally:
                 with self._reply_cond:
                     self._pending = None

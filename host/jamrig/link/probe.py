@@ -59,7 +59,7 @@ class Probe:
     def poll(self, wait_s: float = 0.01) -> None:
         """Reads what is there (waiting up to wait_s for the first bytes) and sorts it."""
         if self.heartbeat_s is not None and time.monotonic() - self._last_sent > self.heartbeat_s:
-            self.send(m.Heartbeat())
+            self.send(m.Heartbeat(), 0)  # seq 0: keepalives are outside the command numbering
         self.ser.timeout = wait_s
         data = self.ser.read(max(1, self.ser.in_waiting))
         while data:
@@ -148,7 +148,7 @@ class Probe:
         return st
 
     def info(self) -> m.Info:
-        info = self.request(m.Hello())
+        info = self.request(m.Hello(schema_hash=m.SCHEMA_HASH))
         assert isinstance(info, m.Info), info
         return info
 

@@ -17,6 +17,7 @@ class LinkStats:
     bytes_in: int = 0
     bytes_out: int = 0
     commands: int = 0
+    heartbeats: int = 0  # keepalives sent (not answered, not counted as commands)
     retransmits: int = 0
     timeouts: int = 0
     duplicates: int = 0  # replies that matched no pending command (late or repeated)

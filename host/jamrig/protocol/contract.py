@@ -40,6 +40,7 @@ WHEN_FAULTED: frozenset[int] = frozenset(
         m.Heartbeat.ID,
         m.GetStatus.ID,
         m.ClearFault.ID,
+        m.Bye.ID,
     }
 )
 NEED_IDLE: frozenset[int] = frozenset(
@@ -135,6 +136,28 @@ NAK_TEXT: dict[int, str] = {
     5: "a fault is latched; clear it first",
     6: "position unknown; home first",
     7: "load cell has no offset; tare first",
+    8: "no HELLO carrying this device's schema hash yet; send HELLO first",
+}
+# what the operator does about each fault (the schema's fix strings)
+FAULT_FIX: dict[int, str] = {
+    0: "",
+    1: "the regulator overshot: check the valve and the tolerance (vacuum.tolerance_kpa), or raise "
+    "vacuum.trip_kpa if the trip level is too close to the setpoint; the next run clears it",
+    2: "the target was not reached: look for a leak in the bag, the hose or the valve, check the pump "
+    "runs, or give vacuum.timeout_s more time",
+    3: "the host went quiet: check the USB cable and that no other program holds the port; jamrig run "
+    "--resume FILE continues the campaign",
+    4: "the top switch closed while moving: check the switch wiring and that the carriage is not "
+    "blocked, then home again",
+    5: "the top switch was never found: check the switch and its wiring (hardware/wiring.md) and the "
+    "motor driver, then home again",
+    6: "the HX711 gave no reading: check its wiring and supply (hardware/wiring.md)",
+    7: "the emergency stop is pressed: release it once the rig is safe",
+    8: "the host or the operator stopped the cycle; nothing to fix",
+    9: "a move would leave the travel: check calibration.travel_mm and calibration.steps_per_mm, then "
+    "home again",
+    10: "the load cell read beyond its rating: check for a jammed carriage or a wrong "
+    "calibration.load_counts_per_n; lower the setpoint if the grip is stronger than the cell",
 }
 
 

@@ -11,7 +11,7 @@ from enum import IntEnum, IntFlag
 from typing import ClassVar, Union
 
 PROTOCOL_VERSION = 1
-SCHEMA_HASH = 0x6C89F6F6
+SCHEMA_HASH = 0xFB883D97
 HEADER_BYTES = 3
 CRC_BYTES = 2
 MAX_PAYLOAD = 120
@@ -73,6 +73,7 @@ class NakCode(IntEnum):
     FAULTED = 5
     NOT_HOMED = 6
     NOT_TARED = 7
+    NO_HELLO = 8
 
 class FaultCode(IntEnum):
     """fault codes"""
@@ -151,7 +152,7 @@ class DeviceConfig:
 
     _S: ClassVar[struct.Struct] = struct.Struct("<HIIIIIHHHHiHB")
     SIZE: ClassVar[int] = 37
-    LIMITS: ClassVar[dict[str, tuple[int, int]]] = {"steps_per_mm": (1, 10000), "max_speed_um_s": (1, 100000), "accel_um_s2": (1, 2000000), "travel_um": (1000, 500000), "home_speed_um_s": (1, 100000), "max_vacuum_pa": (1000, 100000), "pressure_tolerance_pa": (10, 20000), "pressure_timeout_ms": (100, 60000), "heartbeat_timeout_ms": (0, 60000), "sample_rate_hz": (0, 10000), "load_counts_per_n": (-10000000, 10000000), "load_rated_n": (1, 10000), "hx711_rate_hz": (10, 80)}
+    LIMITS: ClassVar[dict[str, tuple[int, int]]] = {"steps_per_mm": (1, 10000), "max_speed_um_s": (1, 100000), "accel_um_s2": (1, 2000000), "travel_um": (1000, 500000), "home_speed_um_s": (1, 100000), "max_vacuum_pa": (1000, 100000), "pressure_tolerance_pa": (10, 20000), "pressure_timeout_ms": (100, 60000), "heartbeat_timeout_ms": (500, 60000), "sample_rate_hz": (0, 10000), "load_counts_per_n": (-10000000, 10000000), "load_rated_n": (1, 10000), "hx711_rate_hz": (10, 80)}
     UNITS: ClassVar[dict[str, tuple[str, float]]] = {"steps_per_mm": ("step/mm", 1), "max_speed_um_s": ("mm/s", 0.001), "accel_um_s2": ("mm/s^2", 0.001), "travel_um": ("mm", 0.001), "home_speed_um_s": ("mm/s", 0.001), "max_vacuum_pa": ("kPa", 0.001), "pressure_tolerance_pa": ("kPa", 0.001), "pressure_timeout_ms": ("s", 0.001), "heartbeat_timeout_ms": ("s", 0.001), "sample_rate_hz": ("Hz", 1), "load_counts_per_n": ("count/N", 1), "load_rated_n": ("N", 1), "hx711_rate_hz": ("Hz", 1)}
 
     def pack(self) -> bytes:
@@ -200,25 +201,28 @@ class CycleParams:
 
 @dataclass(frozen=True, slots=True)
 class Hello:
-    """handshake; the device answers INFO"""
+    """handshake; the device answers INFO, and accepts motion, vacuum and configuration commands only once the hash matches its own"""
+
+    schema_hash: int = 0
 
     ID: ClassVar[int] = 0x01
     NAME: ClassVar[str] = "HELLO"
     DIRECTION: ClassVar[str] = "host_to_device"
     KIND: ClassVar[str] = "command"
     REPLY: ClassVar[str | None] = 'INFO'
-    _S: ClassVar[struct.Struct] = struct.Struct("<")
+    _S: ClassVar[struct.Struct] = struct.Struct("<I")
     MAX_ITEMS: ClassVar[int] = 0
     UNITS: ClassVar[dict[str, tuple[str, float]]] = {}
 
     def pack_payload(self) -> bytes:
-        return self._S.pack()
+        return self._S.pack(self.schema_hash)
 
     @classmethod
     def unpack_payload(cls, p: bytes) -> Hello:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
-        return cls()
+        v = cls._S.unpack(p)
+        return cls(schema_hash=v[0])
 
 
 @dataclass(frozen=True, slots=True)
@@ -443,13 +447,13 @@ class Abort:
 
 @dataclass(frozen=True, slots=True)
 class Heartbeat:
-    """keeps the link alive; the device trips heartbeat_lost without it"""
+    """keeps the link alive; not answered and not a reliable command (the host sends it on its own timer with seq 0)"""
 
     ID: ClassVar[int] = 0x0B
     NAME: ClassVar[str] = "HEARTBEAT"
     DIRECTION: ClassVar[str] = "host_to_device"
     KIND: ClassVar[str] = "command"
-    REPLY: ClassVar[str | None] = 'ACK'
+    REPLY: ClassVar[str | None] = 'none'
     _S: ClassVar[struct.Struct] = struct.Struct("<")
     MAX_ITEMS: ClassVar[int] = 0
     UNITS: ClassVar[dict[str, tuple[str, float]]] = {}
@@ -505,6 +509,29 @@ class ClearFault:
 
     @classmethod
     def unpack_payload(cls, p: bytes) -> ClearFault:
+        if len(p) != cls._S.size:
+            raise LengthError(len(p))
+        return cls()
+
+
+@dataclass(frozen=True, slots=True)
+class Bye:
+    """the host disconnects: the safe state, the watchdog disarmed, HELLO needed again"""
+
+    ID: ClassVar[int] = 0x0E
+    NAME: ClassVar[str] = "BYE"
+    DIRECTION: ClassVar[str] = "host_to_device"
+    KIND: ClassVar[str] = "command"
+    REPLY: ClassVar[str | None] = 'ACK'
+    _S: ClassVar[struct.Struct] = struct.Struct("<")
+    MAX_ITEMS: ClassVar[int] = 0
+    UNITS: ClassVar[dict[str, tuple[str, float]]] = {}
+
+    def pack_payload(self) -> bytes:
+        return self._S.pack()
+
+    @classmethod
+    def unpack_payload(cls, p: bytes) -> Bye:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         return cls()
@@ -819,7 +846,7 @@ class LengthError(ValueError):
     """Payload length does not fit the message (decode error `bad_length`)."""
 
 
-Message = Union[Hello, GetConfig, SetConfig, Home, Tare, Move, SetVacuum, Vent, RunCycle, Abort, Heartbeat, GetStatus, ClearFault, Ack, Nak, Info, Config, Status, Samples, PhaseEvent, CycleResult, Fault, Log]
+Message = Union[Hello, GetConfig, SetConfig, Home, Tare, Move, SetVacuum, Vent, RunCycle, Abort, Heartbeat, GetStatus, ClearFault, Bye, Ack, Nak, Info, Config, Status, Samples, PhaseEvent, CycleResult, Fault, Log]
 
 MESSAGES: dict[int, type[Message]] = {
     0x01: Hello,
@@ -835,6 +862,7 @@ MESSAGES: dict[int, type[Message]] = {
     0x0B: Heartbeat,
     0x0C: GetStatus,
     0x0D: ClearFault,
+    0x0E: Bye,
     0x80: Ack,
     0x81: Nak,
     0x82: Info,

@@ -91,7 +91,7 @@ class SimFirmware:
         self.cycle_truths: list[CycleTruth] = []
         self._peak_counts: int | None = None
         self._peak_pos = 0
-        self.hb_armed = False
+        self.linked = False  # a HELLO with this schema's hash and no BYE since: commands open, watchdog armed
         self.last_command_wall = wall_clock()
         self.baud = baud
         self.link = SimLink(baud, TICK_S, self._command_seen)
@@ -129,8 +129,14 @@ class SimFirmware:
     def _nak(self, msg: m.Message, code: int) -> m.Nak:
         return m.Nak(command_id=msg.ID, error=code)
 
-    def _execute(self, msg: m.Message) -> m.Message:
+    def _execute(self, msg: m.Message) -> m.Message | None:
         mid = msg.ID
+        if isinstance(msg, m.Hello):
+            self.linked = msg.schema_hash == m.SCHEMA_HASH
+        elif isinstance(msg, m.Heartbeat):
+            return None  # not answered; receiving it restarted the watchdog
+        if not self.linked and mid in contract.NEED_HELLO:
+            return self._nak(msg, m.NakCode.NO_HELLO)
         if self.state == m.State.FAULTED and mid not in contract.WHEN_FAULTED:
             return self._nak(msg, m.NakCode.FAULTED)
         if mid in contract.NEED_IDLE and self.state != m.State.IDLE:
@@ -138,7 +144,6 @@ class SimFirmware:
         cfg = self.config
         ack = m.Ack(command_id=mid)
         if isinstance(msg, m.Hello):
-            self.hb_armed = True
             return m.Info(protocol_version=m.PROTOCOL_VERSION, schema_hash=m.SCHEMA_HASH, fw_major=FW_VERSION[0],
                           fw_minor=FW_VERSION[1], fw_patch=FW_VERSION[2], device_kind=m.DeviceKind.SIMULATED,
                           build_flags=BUILD_FLAGS, max_vacuum_pa=D.max_vacuum_pa, travel_um=cfg.travel_um,
@@ -147,8 +152,6 @@ class SimFirmware:
             return m.Config(config=cfg)
         if isinstance(msg, m.GetStatus):
             return self.status()
-        if isinstance(msg, m.Heartbeat):
-            return ack
         if isinstance(msg, m.SetConfig):
             c = msg.config
             if c.out_of_range() or c.hx711_rate_hz not in (10, 80) or c.sample_rate_hz > INFO_MAX_SAMPLE_RATE_HZ:
@@ -190,7 +193,9 @@ class SimFirmware:
                                                 effects={k: dict(vars(v)) for k, v in self.effects.active().items()}))
             self._start_task(self._cycle(p), m.State.CYCLE)
             return ack
-        if isinstance(msg, m.Abort):
+        if isinstance(msg, m.Abort | m.Bye):
+            if isinstance(msg, m.Bye):
+                self.linked = False
             running = self.phase
             self._safe_state()
             if self.state != m.State.FAULTED:
@@ -298,7 +303,7 @@ class SimFirmware:
             self._fault(F.LOAD_CELL_TIMEOUT, (self.t_us - self._last_conv_us) // 1000)
         elif self._reach is not None and self.t_us >= self._reach[1]:
             self._fault(F.PRESSURE_TIMEOUT, self.vacuum_pa, self._reach[0])
-        elif self.hb_armed and cfg.heartbeat_timeout_ms > 0:
+        elif self.linked:
             silent_ms = (self.wall_clock() - self.last_command_wall) * 1000.0
             if silent_ms > cfg.heartbeat_timeout_ms:
                 self._fault(F.HEARTBEAT_LOST, int(silent_ms))

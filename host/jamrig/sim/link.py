@@ -1,8 +1,9 @@
 """The simulated device's link: frames in (the shared codec), duplicate detection, replies and events out, the UART.
 
 The device side of SPEC.md and DEVICE.md's "Replies and duplicates": every frame that passes COBS and CRC is a
-command, answered once (a retransmission gets the stored reply again, not a second execution); frames that fail
-are counted in frames_bad. What the device sends waits in `tx` and leaves at the baud rate into `wire`.
+command, answered once (a retransmission gets the stored reply again, not a second execution; a HEARTBEAT is not
+answered and leaves the stored reply alone); frames that fail are counted in frames_bad. What the device sends
+waits in `tx` and leaves at the baud rate into `wire`.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from collections.abc import Callable
 from jamrig.protocol import messages as m
 from jamrig.protocol.frame import FrameError, FrameSplitter, RawFrame, encode_frame
 
-Execute = Callable[[m.Message], m.Message]
+Execute = Callable[[m.Message], m.Message | None]  # None: not answered (HEARTBEAT)
 
 
 class SimLink:
@@ -58,9 +59,14 @@ class SimLink:
         try:
             msg = cls.unpack_payload(raw.payload)
         except m.LengthError:
-            self.reply(m.Nak(command_id=raw.msg_id, error=m.NakCode.BAD_LENGTH), raw.seq)
-            return
+            if cls is not m.Hello:
+                self.reply(m.Nak(command_id=raw.msg_id, error=m.NakCode.BAD_LENGTH), raw.seq)
+                return
+            # HELLO is answered whatever its length; one without a 4-byte hash matches no schema
+            msg = m.Hello(schema_hash=m.SCHEMA_HASH ^ 0xFFFFFFFF)
         answer = execute(msg)
+        if answer is None:
+            return
         frame = self.reply(answer, raw.seq)
         if not isinstance(answer, m.Nak):
             self._last_key = key
