@@ -1,4 +1,8 @@
-"""Load jamrig HDF5 recordings, long trace CSVs and summary CSVs into one validated in-memory form."""
+"""Load jamrig HDF5 recordings, long trace CSVs and summary CSVs into one validated in-memory form.
+
+Every loader checks values for the unit mistakes a hand-made file makes (quality.py), refuses rows out of
+time order, and judges each cycle: excluded cycles are left out of `cycles` and `traces` and kept, with
+their reasons, in `quality`, which the analysis and the reconcile reports state."""
 
 from __future__ import annotations
 
@@ -14,6 +18,7 @@ from jamrig.protocol.contract import FIRST_PHASE, LAST_PHASE
 from jamrig.protocol.messages import Phase
 from jamrig.recording import RecordingError, read_recording
 from jamrig_analysis.peaks import extract_peak
+from jamrig_analysis.quality import first_problem, judge_cycle
 
 FIRST, LAST = int(FIRST_PHASE), int(LAST_PHASE)
 
@@ -39,6 +44,7 @@ CYCLE_COLUMNS: tuple[str, ...] = (
 )
 
 SourceKind = Literal["hdf5", "traces", "summary"]
+QUALITY_COLUMNS: tuple[str, ...] = ("setpoint_kpa", "repeat", "cycle", "verdict", "reasons")
 
 
 class InputError(ValueError):
@@ -54,6 +60,25 @@ class CampaignData:
     cycles: pd.DataFrame
     traces: pd.DataFrame | None = None
     meta: dict[str, str] = field(default_factory=dict)
+    quality: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=list(QUALITY_COLUMNS)))
+
+    @property
+    def excluded(self) -> pd.DataFrame:
+        """The cycles left out, with their reasons."""
+        return self.quality[self.quality["verdict"] == "excluded"]
+
+    @property
+    def flagged(self) -> pd.DataFrame:
+        """The cycles kept but named in reports (small losses, short gaps)."""
+        return self.quality[self.quality["verdict"] == "flagged"]
+
+    def quality_notes(self, what: str) -> list[str]:
+        """One line per excluded or flagged cycle, for a report."""
+        out = []
+        for verdict, rows in (("excluded", self.excluded), ("flagged", self.flagged)):
+            for r in rows.itertuples(index=False):
+                out.append(f"{what} cycle {r.setpoint_kpa:g} kPa repeat {r.repeat} ({r.cycle}) {verdict}: {r.reasons}")
+        return out
 
     @property
     def has_traces(self) -> bool:
@@ -111,16 +136,65 @@ def _check_integer_range(path: Path, values: pd.Series, col: str, lo: int, hi: i
         raise _fail(path, f"column '{col}', data row {row + 1} (line {row + 2}): value {v[row]!r} {what}")
 
 
+def _check_plausible(path: Path, num: pd.DataFrame, checks: dict[str, str]) -> None:
+    """Unit-scale checks (quality.py): the first implausible value of each column, with its row and the fix."""
+    for col, kind in checks.items():
+        got = first_problem(num[col].to_numpy(), kind)  # type: ignore[arg-type]
+        if got is not None:
+            row, msg = got
+            raise _fail(path, f"column '{col}', data row {row + 1} (line {row + 2}): {msg}")
+
+
 def _validate_common(path: Path, num: pd.DataFrame) -> None:
     _check_integer_range(path, num["repeat"], "repeat", 1, None, "is not a 1-based integer repeat")
-    sp = num["setpoint_kpa"].to_numpy()
-    if np.any(sp < 0):
-        row = int(np.flatnonzero(sp < 0)[0])
+    _check_plausible(path, num, {"setpoint_kpa": "setpoint"})
+
+
+def _check_time_order(path: Path, num: pd.DataFrame) -> None:
+    """Within each cycle the rows must be in time order (a shuffled file changes every peak)."""
+    back = num.groupby(["setpoint_kpa", "repeat"], sort=False)["t_s"].diff().to_numpy() < 0
+    if back.any():
+        row = int(np.flatnonzero(back)[0])
+        sp, rep, t = num["setpoint_kpa"].iloc[row], int(num["repeat"].iloc[row]), num["t_s"].iloc[row]
+        prev = num["t_s"].iloc[:row][(num["setpoint_kpa"].iloc[:row] == sp) & (num["repeat"].iloc[:row] == rep)]
         raise _fail(
             path,
-            f"column 'setpoint_kpa', data row {row + 1} (line {row + 2}): value {sp[row]!r} "
-            "is negative (setpoints are vacuum below ambient, >= 0 kPa)",
+            f"data row {row + 1} (line {row + 2}): t_s goes back to {t:g} s (after {prev.iloc[-1]:g} s) within the "
+            f"cycle setpoint_kpa={sp:g}, repeat={rep}: the rows are out of time order, or two cycles share that "
+            "setpoint and repeat (a duplicated cycle?); fix: sort the rows by setpoint_kpa, repeat, t_s, or give "
+            "each cycle its own repeat number",
         )
+
+
+def _judge(path: Path, traces: pd.DataFrame, names: dict[tuple[float, int], str],
+           lost: dict[tuple[float, int], int] | None = None,
+           extra: list[dict] | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """(traces of the cycles kept, quality table of every cycle); raises when no cycle is usable."""
+    rows = list(extra or [])
+    keep: list[tuple[float, int]] = []
+    for (sp, rep), g in traces.groupby(["setpoint_kpa", "repeat"], sort=False):
+        key = (float(sp), int(rep))
+        ph = g["phase"].to_numpy()
+        full = bool(np.any(ph != int(Phase.LIFT)))  # a whole-cycle trace must hold all six phases
+        q = judge_cycle(g["t_s"].to_numpy(), ph, (lost or {}).get(key, 0), recorded=full)
+        rows.append({"setpoint_kpa": key[0], "repeat": key[1], "cycle": names.get(key, f"{key[0]:g} kPa/{key[1]}"),
+                     "verdict": q.verdict, "reasons": "; ".join(q.reasons)})
+        if q.verdict != "excluded":
+            keep.append(key)
+    quality = pd.DataFrame(rows, columns=list(QUALITY_COLUMNS))
+    if not keep:
+        why = "; ".join(f"{r['cycle']}: {r['reasons']}" for r in rows[:5])
+        raise _fail(path, f"no usable cycle: every cycle is excluded ({why})")
+    kept = pd.MultiIndex.from_frame(traces[["setpoint_kpa", "repeat"]]).isin(keep)
+    return traces[kept].reset_index(drop=True), quality
+
+
+def _with_quality(cycles: pd.DataFrame, quality: pd.DataFrame) -> pd.DataFrame:
+    q = quality.loc[quality["verdict"] != "excluded", ["setpoint_kpa", "repeat", "verdict"]]
+    q = q.drop_duplicates(["setpoint_kpa", "repeat"]).rename(columns={"verdict": "quality"})
+    out = cycles.merge(q, on=["setpoint_kpa", "repeat"], how="left")
+    out["quality"] = out["quality"].fillna("good")
+    return out
 
 
 def _run_order(num: pd.DataFrame) -> dict[tuple[float, int], int]:
@@ -168,6 +242,19 @@ def _read_csv(path: Path) -> pd.DataFrame:
     return df
 
 
+def _traces_checked(p: Path, num: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Long traces: phases, units, time order, then a verdict per cycle."""
+    _check_integer_range(p, num["phase"], "phase", FIRST, LAST, f"is outside the phases {FIRST}-{LAST}")
+    _check_plausible(p, num, {"pressure_kpa": "pressure", "force_n": "force"})
+    _check_time_order(p, num)
+    num["phase"] = num["phase"].astype(np.uint8)
+    traces = num[list(TRACE_COLUMNS)].reset_index(drop=True)
+    span = traces.reset_index().groupby(["setpoint_kpa", "repeat"], sort=False)["index"].agg(["min", "max"])
+    names = {(float(sp), int(rep)): f"data rows {lo + 1}-{hi + 1}" for (sp, rep), lo, hi in
+             zip(span.index, span["min"], span["max"], strict=True)}
+    return _judge(p, traces, names)
+
+
 def load_csv(path: str | Path) -> CampaignData:
     """Load a long trace CSV or a summary CSV (detected from the header)."""
     p = Path(path)
@@ -195,16 +282,10 @@ def load_csv(path: str | Path) -> CampaignData:
     num["repeat"] = num["repeat"].astype(int)
     order_map = _run_order(num)
     if kind == "traces":
-        _check_integer_range(p, num["phase"], "phase", FIRST, LAST, f"is outside the phases {FIRST}-{LAST}")
-        num["phase"] = num["phase"].astype(np.uint8)
-        traces = num[list(TRACE_COLUMNS)].reset_index(drop=True)
-        no_lift = [k for k, g in traces.groupby(["setpoint_kpa", "repeat"])["phase"]
-                   if not (g.to_numpy() == Phase.LIFT).any()]
-        if no_lift:
-            sp, rep = no_lift[0]
-            raise _fail(p, f"cycle setpoint_kpa={sp}, repeat={rep} has no phase-6 (lift) samples")
-        cycles = cycles_from_traces(traces, order_map)
-        return CampaignData(source=str(p), kind="traces", cycles=cycles, traces=traces)
+        traces, quality = _traces_checked(p, num)
+        cycles = _with_quality(cycles_from_traces(traces, order_map), quality)
+        return CampaignData(source=str(p), kind="traces", cycles=cycles, traces=traces, quality=quality)
+    _check_plausible(p, num, {"peak_force_n": "force"})
     dup = num.duplicated(["setpoint_kpa", "repeat"])
     if dup.any():
         row = int(np.flatnonzero(dup.to_numpy())[0])
@@ -221,6 +302,7 @@ def load_csv(path: str | Path) -> CampaignData:
         float(order_map[(float(s), int(r))]) for s, r in zip(cycles["setpoint_kpa"], cycles["repeat"], strict=True)
     ]
     cycles = cycles.sort_values(["setpoint_kpa", "repeat"]).reset_index(drop=True)
+    cycles["quality"] = "good"  # a summary has no samples to judge
     return CampaignData(source=str(p), kind="summary", cycles=cycles, traces=None)
 
 
@@ -240,10 +322,24 @@ def load_hdf5(path: str | Path) -> CampaignData:
     except RecordingError as exc:
         raise InputError(str(exc)) from None
     order_map: dict[tuple[float, int], int] = {}
+    names: dict[tuple[float, int], str] = {}
+    lost: dict[tuple[float, int], int] = {}
+    dups = dict(rec.duplicates())
+    extra = [{"setpoint_kpa": float(rec.cycles[i - 1].setpoint_kpa), "repeat": int(rec.cycles[i - 1].repeat),
+              "cycle": f"/cycles/{i:04d}", "verdict": "excluded",
+              "reasons": f"a second copy of /cycles/{first:04d} (same setpoint and repeat): left out"}
+             for i, first in dups.items()]
     for i, c in enumerate(rec.cycles):
-        if c.status != "complete":
+        if c.status != "complete" or (i + 1) in dups:
             continue
         name = f"/cycles/{i + 1:04d}"
+        for col, kind in (("pressure_kpa", "pressure"), ("force_n", "force")):
+            got = first_problem(c.traces[col], kind)  # type: ignore[arg-type]
+            if got is not None:
+                raise _fail(p, f"{name}/{col}: sample {got[0]}: {got[1]}")
+        got = first_problem(np.array([c.setpoint_kpa]), "setpoint")
+        if got is not None:
+            raise _fail(p, f"{name}: attribute 'setpoint_kpa': {got[1]}")
         if c.repeat < 1:
             raise _fail(p, f"{name}: attribute 'repeat' = {c.repeat} is not 1-based")
         for d in ("t_s", "position_mm", "pressure_kpa", "force_n"):
@@ -255,16 +351,18 @@ def load_hdf5(path: str | Path) -> CampaignData:
         if np.any((ph < FIRST) | (ph > LAST)):
             row = int(np.flatnonzero((ph < FIRST) | (ph > LAST))[0])
             raise _fail(p, f"{name}/phase: sample {row}: value {ph[row]} is outside the phases {FIRST}-{LAST}")
-        if not (ph == Phase.LIFT).any():
-            raise _fail(p, f"{name}: complete cycle without phase-6 (lift) samples")
-        order_map[(float(c.setpoint_kpa), int(c.repeat))] = i + 1
+        key = (float(c.setpoint_kpa), int(c.repeat))
+        order_map[key] = i + 1
+        names[key] = name
+        lost[key] = int(c.samples_lost)
     if not order_map:
         raise _fail(p, "no cycle with status 'complete'")
     traces = rec.trace_frame()
     traces["phase"] = traces["phase"].astype(np.uint8)
+    traces, quality = _judge(p, traces, names, lost, extra)
     meta = {k: _attr_str(rec.attrs[k]) for k in ("ended", "backend", "campaign_name", "created") if k in rec.attrs}
-    cycles = cycles_from_traces(traces, order_map)
-    return CampaignData(source=str(p), kind="hdf5", cycles=cycles, traces=traces, meta=meta)
+    cycles = _with_quality(cycles_from_traces(traces, order_map), quality)
+    return CampaignData(source=str(p), kind="hdf5", cycles=cycles, traces=traces, meta=meta, quality=quality)
 
 
 def load(path: str | Path) -> CampaignData:
@@ -300,14 +398,16 @@ def from_frames(source: str, traces: pd.DataFrame | None = None, summary: pd.Dat
     num["repeat"] = num["repeat"].astype(int)
     order_map = _run_order(num)
     if kind == "traces":
-        _check_integer_range(p, num["phase"], "phase", FIRST, LAST, f"is outside the phases {FIRST}-{LAST}")
-        num["phase"] = num["phase"].astype(np.uint8)
-        return CampaignData(source=source, kind="traces", cycles=cycles_from_traces(num, order_map), traces=num)
+        traces, quality = _traces_checked(p, num)
+        cycles = _with_quality(cycles_from_traces(traces, order_map), quality)
+        return CampaignData(source=source, kind="traces", cycles=cycles, traces=traces, quality=quality)
+    _check_plausible(p, num, {"peak_force_n": "force"})
     cycles = pd.DataFrame({c: np.full(len(num), np.nan) for c in CYCLE_COLUMNS})
     cycles["setpoint_kpa"] = num["setpoint_kpa"].to_numpy()
     cycles["repeat"] = num["repeat"].to_numpy().astype(int)
     cycles["peak_force_n"] = num["peak_force_n"].to_numpy()
     cycles["run_index"] = np.arange(1, len(num) + 1, dtype=np.float64)
+    cycles["quality"] = "good"  # a summary has no samples to judge
     return CampaignData(
         source=source, kind="summary", cycles=cycles.sort_values(["setpoint_kpa", "repeat"]).reset_index(drop=True)
     )

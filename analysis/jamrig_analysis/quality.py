@@ -1,7 +1,8 @@
 """Whether a cycle's data can be trusted: a verdict per cycle, and plausibility checks on input values.
 
 A cycle is `excluded` when what is missing could change its peak: a lift with too few samples, a gap inside
-the lift longer than LIFT_GAP_EXCLUDE_S, a recorded cycle missing one of its six phases, or more than
+the lift longer than LIFT_GAP_EXCLUDE_S, a whole-cycle trace missing one of the phases that always last
+seconds (approach, jam, lift: homing from home and tare can be shorter than a sample period), or more than
 LOST_EXCLUDE of its samples lost. It is `flagged` (kept, and named in the report) for smaller losses or
 gaps. Analysis and reconcile use only the cycles that are not excluded and state the others.
 """
@@ -13,7 +14,6 @@ from typing import Literal
 
 import numpy as np
 
-from jamrig.protocol.contract import CYCLE_PHASES
 from jamrig.protocol.messages import Phase
 
 Verdict = Literal["good", "flagged", "excluded"]
@@ -26,6 +26,7 @@ LIFT_GAP_EXCLUDE_S = 0.25  # at the paper's 1 mm/s lift, a quarter of a millimet
 AMBIENT_KPA = 101.325  # a vacuum below ambient cannot be larger
 PLAUSIBLE_FORCE_N = 500.0  # a small-bag gripper on a micro load cell (the device's default rating is 50 N)
 NOISE_BELOW_ZERO_KPA = 5.0  # gauge noise and offset allowed below zero vacuum
+ALWAYS_SAMPLED = (Phase.APPROACH, Phase.JAM, Phase.LIFT)  # phases that last seconds in every cycle
 
 
 @dataclass(frozen=True)
@@ -61,7 +62,7 @@ def judge_cycle(t_s: np.ndarray, phase: np.ndarray, samples_lost: int = 0, recor
         excluded.append(f"{100 * lost_fraction:.0f} % of its samples lost")
     elif lost_fraction > LOST_FLAG:
         flagged.append(f"{100 * lost_fraction:.1f} % of its samples lost")
-    missing = tuple(int(p) for p in CYCLE_PHASES if not np.any(ph == int(p)))
+    missing = tuple(int(p) for p in ALWAYS_SAMPLED if not np.any(ph == int(p)))
     if recorded and missing:
         names = ", ".join(f"{p} {Phase(p).name.lower()}" for p in missing)
         excluded.append(f"phase(s) {names} missing")
@@ -112,19 +113,22 @@ def force_problem(value_n: float) -> str | None:
     return None
 
 
+# per kind, the masks in the order they are reported: a scale mistake first (a column in Pa also turns gauge
+# noise around zero into large negative values), then a sign mistake
 _IMPLAUSIBLE = {
-    "setpoint": (lambda v: (v < 0) | (v > AMBIENT_KPA), setpoint_problem),
-    "pressure": (lambda v: (v < -NOISE_BELOW_ZERO_KPA) | (v > AMBIENT_KPA), pressure_problem),
-    "force": (lambda v: np.abs(v) > PLAUSIBLE_FORCE_N, force_problem),
+    "setpoint": ((lambda v: v > AMBIENT_KPA), (lambda v: v < 0)),
+    "pressure": ((lambda v: v > AMBIENT_KPA), (lambda v: v < -NOISE_BELOW_ZERO_KPA)),
+    "force": ((lambda v: np.abs(v) > PLAUSIBLE_FORCE_N),),
 }
+_MESSAGE = {"setpoint": setpoint_problem, "pressure": pressure_problem, "force": force_problem}
 
 
 def first_problem(values: np.ndarray, kind: Literal["setpoint", "pressure", "force"]) -> tuple[int, str] | None:
     """(row, message with the fix) of the first implausible value of a column; None when all are plausible."""
     v = np.asarray(values, dtype=np.float64)
-    mask, message = _IMPLAUSIBLE[kind]
-    bad = np.flatnonzero(mask(v))
-    if not len(bad):
-        return None
-    row = int(bad[0])
-    return row, str(message(float(v[row])))
+    for mask in _IMPLAUSIBLE[kind]:
+        bad = np.flatnonzero(mask(v))
+        if len(bad):
+            row = int(bad[0])
+            return row, str(_MESSAGE[kind](float(v[row])))
+    return None

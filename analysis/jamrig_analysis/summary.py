@@ -62,6 +62,8 @@ def analyze(recording_path: str | Path, out_dir: str | Path) -> AnalysisResult:
         "n_cycles": len(cycles),
         "n_setpoints": int(table.shape[0]),
         "repeat_std_n": None if not np.isfinite(rstd) else rstd,
+        "excluded_cycles": data.excluded.to_dict(orient="records"),
+        "flagged_cycles": data.flagged.to_dict(orient="records"),
     }
     paths["fit"].write_text(json.dumps(fit_doc, indent=2) + "\n")
     name = Path(recording_path).name

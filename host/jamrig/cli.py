@@ -5,9 +5,13 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from jamrig import __version__
 from jamrig.backends import BACKENDS
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
@@ -74,9 +78,13 @@ def _print_summary(result: object) -> None:
     link = rec.link
     print("link: " + ", ".join(f"{k} {int(link.get(k, 0))}" for k in
                                ("frames_ok", "crc_errors", "retransmits", "samples_lost", "events_lost")))
+    for c in done:
+        if c.quality.startswith(("flagged", "excluded")):
+            print(f"cycle {c.setpoint_kpa:g} kPa repeat {c.repeat}: {c.quality}")
     by_sp: dict[float, list[float]] = {}
     for c in done:
-        by_sp.setdefault(c.setpoint_kpa, []).append(c.peak_force_n)
+        if not c.quality.startswith("excluded"):
+            by_sp.setdefault(c.setpoint_kpa, []).append(c.peak_force_n)
     if by_sp:
         import numpy as np
 
@@ -120,19 +128,35 @@ def _cmd_status(a: argparse.Namespace) -> int:
 
 
 def _cmd_export(a: argparse.Namespace) -> int:
+    """The cycles analysis uses (the same verdicts: an excluded cycle is left out and named), or --all."""
     from jamrig.recording import read_recording
+    from jamrig_analysis.io import InputError, load_hdf5
 
-    rec = read_recording(a.recording)
     if not a.csv and not a.summary:
         print("jamrig export: give --csv OUT.csv and/or --summary OUT.csv", file=sys.stderr)
         return 2
+    rec = read_recording(a.recording)
+    kept = {(float(c.setpoint_kpa), int(c.repeat)) for c in rec.complete()}
+    if not a.all:
+        try:
+            data = load_hdf5(a.recording)
+        except InputError as exc:
+            print(f"jamrig export: {exc}; --all exports them anyway", file=sys.stderr)
+            return 1
+        kept = {(float(s), int(r)) for s, r in zip(data.cycles["setpoint_kpa"], data.cycles["repeat"], strict=True)}
+        for note in data.quality_notes("recording"):
+            print(f"{note} (--all exports it)", file=sys.stderr)
+
+    def only_kept(df: pd.DataFrame) -> pd.DataFrame:
+        return df[[(float(s), int(r)) in kept for s, r in zip(df["setpoint_kpa"], df["repeat"], strict=True)]]
+
     if a.csv:
         Path(a.csv).parent.mkdir(parents=True, exist_ok=True)
-        rec.trace_frame().to_csv(a.csv, index=False)
+        only_kept(rec.trace_frame()).to_csv(a.csv, index=False)
         print(f"wrote {a.csv}")
     if a.summary:
         Path(a.summary).parent.mkdir(parents=True, exist_ok=True)
-        rec.summary_frame().to_csv(a.summary, index=False)
+        only_kept(rec.summary_frame()).to_csv(a.summary, index=False)
         print(f"wrote {a.summary}")
     return 0
 
@@ -141,6 +165,8 @@ def _cmd_analyze(a: argparse.Namespace) -> int:
     from jamrig_analysis.summary import analyze
 
     result = analyze(Path(a.recording), Path(a.out))
+    for note in result.data.quality_notes("recording"):
+        print(note)
     print(result.setpoints.to_string(index=False))
     if result.fit is not None:
         print(f"linear fit: {result.fit.equation()}")
@@ -268,6 +294,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("recording")
     e.add_argument("--csv", help="long trace CSV: setpoint_kpa,repeat,t_s,position_mm,pressure_kpa,force_n,phase")
     e.add_argument("--summary", help="summary CSV: setpoint_kpa,repeat,peak_force_n")
+    e.add_argument("--all", action="store_true",
+                   help="every complete cycle, also those analysis excludes (lost samples, gaps in the lift)")
     e.set_defaults(func=_cmd_export)
 
     an = sub.add_parser("analyze", help="peak forces, per-setpoint statistics, fit and figures")

@@ -95,7 +95,10 @@ def test_export_csv_round_trip(tmp_path: Path) -> None:
     for i in (1, 2, 3):
         w.add_cycle(cycle(i))
     w.add_cycle(cycle(4, status="faulted"))
-    assert main(["export", str(path), "--csv", str(tmp_path / "t.csv"), "--summary", str(tmp_path / "s.csv")]) == 0
+    # the cycles are too short for analysis (5 lift samples): the default export refuses, --all writes them
+    assert main(["export", str(path), "--summary", str(tmp_path / "none.csv")]) == 1
+    assert main(["export", str(path), "--all", "--csv", str(tmp_path / "t.csv"), "--summary",
+                 str(tmp_path / "s.csv")]) == 0
     lines = (tmp_path / "t.csv").read_text().splitlines()
     assert lines[0] == "setpoint_kpa,repeat,t_s,position_mm,pressure_kpa,force_n,phase"
     df = pd.read_csv(tmp_path / "t.csv")

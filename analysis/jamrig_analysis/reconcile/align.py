@@ -350,7 +350,7 @@ def align(sim: CampaignData, real: CampaignData) -> Aligned:
     tol = 1e-9
     out_of_range = (cyc["setpoint_kpa"] < lo - tol) | (cyc["setpoint_kpa"] > hi + tol)
     excluded = sorted(float(s) for s in cyc.loc[out_of_range, "setpoint_kpa"].unique())
-    messages: list[str] = []
+    messages: list[str] = [*sim.quality_notes("simulation"), *real.quality_notes("recording")]
     if excluded:
         messages.append(
             f"recording setpoints {excluded} kPa lie outside the simulated range [{lo:g}, {hi:g}] kPa: "

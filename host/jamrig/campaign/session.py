@@ -271,6 +271,7 @@ class Session:
     def _make_cycle(self, raw: RawCycle, index: int, setpoint_kpa: float, repeat: int, started: str,
                     status: str, fault: str, params: m.CycleParams) -> CycleData:
         from jamrig_analysis.peaks import extract_peak
+        from jamrig_analysis.quality import judge_cycle
 
         t0 = raw.t0_us if raw.t0_us is not None else (raw.rows[0][1] if raw.rows else 0)
         traces = to_physical(raw.rows, t0, self.calib)
@@ -279,6 +280,8 @@ class Session:
                           events=raw.events, cycle_params=asdict(params), ran_on=self.ran_on())
         if raw.result is not None:
             cycle.firmware_peak_force_n = raw.result.peak_counts / self.calib.load_counts_per_n
+        if status == "complete":
+            cycle.quality = judge_cycle(traces["t_s"], traces["phase"], raw.samples_lost, recorded=True).text
         if status == "complete" and np.any(traces["phase"] == m.Phase.LIFT):
             peak = extract_peak(traces["t_s"], traces["position_mm"], traces["force_n"], traces["phase"])
             cycle.peak_force_n = peak.peak_force_n

@@ -62,6 +62,7 @@ class CycleData:
     events: list[dict] = field(default_factory=list)
     cycle_params: dict[str, int] = field(default_factory=dict)  # the RUN_CYCLE parameters sent (wire units)
     ran_on: dict[str, str] = field(default_factory=dict)  # backend, device_kind, firmware_version, schema_hash
+    quality: str = ""  # the verdict when it was recorded (jamrig_analysis.quality): good, flagged: ..., excluded: ...
 
     def __post_init__(self) -> None:
         for name, (dtype, _) in TRACE_COLUMNS.items():

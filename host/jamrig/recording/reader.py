@@ -45,7 +45,30 @@ class Recording:
         return str(self.attrs.get("ended", ""))
 
     def complete(self) -> list[CycleData]:
-        return [c for c in self.cycles if c.status == "complete"]
+        """The complete cycles, one per (setpoint, repeat): a later copy of one (a merged or edited file) is
+        left out here, and so of every export and analysis, and listed by `duplicates()`."""
+        seen: set[tuple[float, int]] = set()
+        out = []
+        for c in self.cycles:
+            key = (float(c.setpoint_kpa), int(c.repeat))
+            if c.status == "complete" and key not in seen:
+                seen.add(key)
+                out.append(c)
+        return out
+
+    def duplicates(self) -> list[tuple[int, int]]:
+        """(index in the file, index of the cycle it repeats), both 1-based, of the left-out copies."""
+        first: dict[tuple[float, int], int] = {}
+        out = []
+        for i, c in enumerate(self.cycles, start=1):
+            if c.status != "complete":
+                continue
+            key = (float(c.setpoint_kpa), int(c.repeat))
+            if key in first:
+                out.append((i, first[key]))
+            else:
+                first[key] = i
+        return out
 
     def completed_plan_indices(self) -> set[int]:
         return {c.plan_index for c in self.complete()}
@@ -202,6 +225,7 @@ def _read_cycle(g: h5py.Group, traces: bool) -> CycleData:
         samples_lost=int(a.get("samples_lost", 0)), traces=data,
         events=_lines(_text(g["events"])) if "events" in g else [],
         cycle_params=_json_attr(a, "cycle_params"), ran_on=_json_attr(a, "ran_on"),
+        quality=str(a.get("quality", "")),
     )
 
 

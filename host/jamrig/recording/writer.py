@@ -166,6 +166,7 @@ class RecordingWriter:
                 "samples_lost": int(cycle.samples_lost),
                 "cycle_params": json.dumps(cycle.cycle_params, sort_keys=True),
                 "ran_on": json.dumps(cycle.ran_on, sort_keys=True),
+                "quality": cycle.quality,
             }
             for k, v in attrs.items():
                 g.attrs[k] = v
