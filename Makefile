@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 BUILD := build
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: setup demo test lint generate check-generated pytest fuzz bench clean
+.PHONY: setup demo test lint generate check-generated pytest fuzz bench soak clean
 
 setup:
 	@.ci/setup
@@ -38,6 +38,10 @@ demo: setup
 
 bench: setup
 	$(VENV)/bin/jamrig bench --out $(BUILD)
+
+# Whole smoke campaigns through a man in the middle that corrupts, drops and duplicates bytes (tests/robustness).
+soak: setup
+	$(PY) tests/robustness/probe.py --runs 20 --jobs 2 --out $(BUILD)/soak.json
 
 clean:
 	rm -rf $(BUILD) firmware/build

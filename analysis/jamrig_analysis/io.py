@@ -238,6 +238,10 @@ def _read_csv(path: Path) -> pd.DataFrame:
         raise _fail(path, "empty file (no header, no data)") from exc
     except pd.errors.ParserError as exc:
         raise _fail(path, f"not a readable CSV: {exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise _fail(path, f"not a text (UTF-8) file: byte {exc.start} is 0x{exc.object[exc.start]:02X}; expected a "
+                          f"CSV with the header '{','.join(TRACE_COLUMNS)}' or '{','.join(SUMMARY_COLUMNS)}', or a "
+                          ".h5 recording") from None
     df.columns = [str(c).strip() for c in df.columns]
     return df
 

@@ -176,7 +176,17 @@ def open_checked(path: str | Path) -> Iterator[h5py.File]:
 
 
 def read_recording(path: str | Path, traces: bool = True) -> Recording:
+    """The whole recording in memory; any file that is not a well-formed recording raises RecordingError."""
     p = Path(path)
+    try:
+        return _read(p, traces)
+    except RecordingError:
+        raise
+    except (KeyError, ValueError, TypeError, AttributeError, IndexError, OSError) as exc:
+        raise RecordingError(f"{p}: not a well-formed jamrig recording ({type(exc).__name__}: {exc})") from None
+
+
+def _read(p: Path, traces: bool) -> Recording:
     with open_checked(p) as f:
         schema = f.attrs.get("schema")
         if schema != SCHEMA:
@@ -188,7 +198,7 @@ def read_recording(path: str | Path, traces: bool = True) -> Recording:
         for name in sorted(f["cycles"]):
             try:
                 cycles.append(_read_cycle(f["cycles"][name], traces))
-            except (KeyError, ValueError) as exc:
+            except (KeyError, ValueError, TypeError) as exc:
                 raise RecordingError(f"{p}: /cycles/{name}: {exc}") from None
         link_attrs = dict(f["link"].attrs) if "link" in f else {}
         runs_text = link_attrs.pop("runs", None)

@@ -64,14 +64,17 @@ class SimLink:
                 return
             # HELLO is answered whatever its length; one without a 4-byte hash matches no schema
             msg = m.Hello(schema_hash=m.SCHEMA_HASH ^ 0xFFFFFFFF)
+        self.commands_executed += 1  # before executing: a STATUS counts itself, as on the firmware
         answer = execute(msg)
-        if answer is None:
+        if answer is None:  # HEARTBEAT: not an execution
+            self.commands_executed -= 1
             return
         frame = self.reply(answer, raw.seq)
-        if not isinstance(answer, m.Nak):
+        if isinstance(answer, m.Nak):
+            self.commands_executed -= 1
+        else:
             self._last_key = key
             self._last_reply = frame
-            self.commands_executed += 1
         for action in self.after_reply:
             action()
         self.after_reply.clear()
