@@ -113,7 +113,7 @@ TEST(Cycle, ZeroPulsesZeroTargetAndNoLiftStillBracketEveryPhase) {
   p.conditioning_pulses = 0;
   p.target_vacuum_pa = 0;
   p.lift_travel_um = 0;
-  p.contact_depth_um = 0;
+  p.approach_travel_um = 0;
   p.settle_ms = 50;
   r.cmd(run_cycle(p));
   ASSERT_TRUE(r.run_until([&] { return !r.of(proto::msg_id::CYCLE_RESULT).empty(); }, 20000));
@@ -133,7 +133,7 @@ TEST(Cycle, RefusesBadParametersAndRunsOnlyWhenIdle) {
   p.conditioning_pa = 90000;
   EXPECT_EQ(r.cmd(run_cycle(p)).as<proto::Nak>().error, uint8_t(proto::NakCode::bad_value));
   p = test_cycle();
-  p.contact_depth_um = 100001;  // beyond the travel
+  p.approach_travel_um = 100001;  // beyond the travel
   EXPECT_EQ(r.cmd(run_cycle(p)).as<proto::Nak>().error, uint8_t(proto::NakCode::bad_value));
   p = test_cycle();
   p.down_speed_um_s = 0;  // schema minimum is 1

@@ -45,7 +45,7 @@ def default_config(**changes: int) -> m.DeviceConfig:
 
 def short_cycle(**changes: int) -> m.CycleParams:
     """A short cycle on RIG: touch at 3 mm, press to 4 mm, one conditioning pulse, lift 2 mm."""
-    base = dict(target_vacuum_pa=20000, down_speed_um_s=10000, lift_speed_um_s=1000, contact_depth_um=4000,
+    base = dict(target_vacuum_pa=20000, down_speed_um_s=10000, lift_speed_um_s=1000, approach_travel_um=4000,
                 lift_travel_um=2500, settle_ms=200, conditioning_pa=10000, conditioning_pulses=1, reapply_count=0,
                 cycle_id=1)
     base.update(changes)

@@ -75,7 +75,7 @@ def test_smoke_campaign_hil_peaks_match_plant(tmp_path: Path, built: Built) -> N
     assert rec.attrs["device_kind"] == "firmware" and rec.attrs["backend"] == "hil"
     cycles = rec.complete()
     assert [c.setpoint_kpa for c in cycles] == [20.0, 20.0, 40.0, 40.0]
-    dev = held["s"].backend.sim  # type: ignore[attr-defined]
+    dev = held["s"].rig.sim  # type: ignore[attr-defined]
     grips = dev.grips
     assert len(grips) == 4 and all(g["released"] for g in grips)
     for c, g in zip(cycles, grips, strict=True):

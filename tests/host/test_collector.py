@@ -8,12 +8,13 @@ from dataclasses import dataclass, field
 
 import pytest
 
-from jamrig.campaign.collector import CycleCollector, CycleInterrupted, RawCycle
 from jamrig.campaign.control import RunControl
 from jamrig.link.link import Received
 from jamrig.link.stats import LinkStats
 from jamrig.protocol import messages as m
 from jamrig.protocol.frame import Frame
+from jamrig.rigs.base import CycleInterrupted, RawCycle
+from jamrig.rigs.collector import CycleCollector
 
 
 @dataclass
@@ -75,3 +76,17 @@ def test_a_cycle_keeps_its_late_samples_and_not_the_previous_cycles_tail() -> No
     raw = collect(link, cycle_id=2)
     assert [r[1] for r in raw.rows] == [10_500, 11_000, 11_800]
     assert [r[-2] for r in raw.rows] == [m.Phase.HOME, m.Phase.LIFT, m.Phase.LIFT]
+
+
+def test_a_samples_frame_seen_twice_is_recorded_once_and_gaps_still_count() -> None:
+    link = FakeLink()
+    link.put(m.PhaseEvent(cycle_id=1, phase=m.Phase.HOME, entered=1, t_us=1000))
+    first = samples(10, sample(1100, m.Phase.LIFT), sample(1200, m.Phase.LIFT))
+    link.put(first)
+    link.put(first)  # the same frame again (a replaying line, a duplicating adapter)
+    link.put(samples(14, sample(1500, m.Phase.LIFT)))  # counters 12 and 13 lost
+    link.put(m.CycleResult(cycle_id=1, status=m.CycleStatus.COMPLETE, fault=0, peak_counts=0, peak_position_steps=0,
+                           t_us=2000))
+    raw = collect(link)
+    assert [r[0] for r in raw.rows] == [10, 11, 14]
+    assert raw.samples_repeated == 2 and raw.samples_lost == 2

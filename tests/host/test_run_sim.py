@@ -13,13 +13,13 @@ import numpy as np
 import pytest
 
 from jamrig.campaign import load_campaign, parse_campaign
-from jamrig.campaign.collector import CycleInterrupted
 from jamrig.campaign.control import RunControl
 from jamrig.campaign.runner import run_campaign
 from jamrig.campaign.session import Session
 from jamrig.link.faults import FaultSpec
 from jamrig.protocol import messages as m
 from jamrig.recording import read_recording
+from jamrig.rigs.base import CycleInterrupted
 
 ROOT = Path(__file__).resolve().parents[2]
 SMOKE = ROOT / "examples" / "smoke.toml"
@@ -100,7 +100,7 @@ def test_device_fault_interrupts_the_run_and_resume_finishes_it(tmp_path: Path) 
     c = parse_campaign(quick("[20.0, 40.0]", 2))
 
     def break_pump(s: Session) -> None:
-        s.backend.sim.inject(pump_failure=True)
+        s.rig.sim.inject(pump_failure=True)
 
     result = run_campaign(c, out, backend="sim", on_session=break_pump)
     assert result.ended.startswith("interrupted") and "pressure_timeout" in result.ended
@@ -260,17 +260,16 @@ def _pretend_recorded_on(path: Path, backend: str, port: str) -> None:
 
 
 def test_resume_reconnects_to_the_recorded_backend_and_refuses_another(tmp_path: Path) -> None:
-    import serial
-
     from jamrig.campaign.runner import ResumeError
+    from jamrig.link import LinkError
 
     out = _interrupted_recording(tmp_path)
     _pretend_recorded_on(out, "serial", str(tmp_path / "no-such-port"))
     before = read_recording(out, traces=False)
     # no backend named: the recorded serial port is what it tries, never the simulated rig
-    with pytest.raises(serial.SerialException) as err:
+    with pytest.raises(LinkError, match="no-such-port does not exist") as err:
         run_campaign(None, out, resume=True)
-    assert "no-such-port" in str(err.value)
+    assert "jamrig ports" in str(err.value)
     # another backend named: refused, and the file is as it was
     with pytest.raises(ResumeError, match="--switch-backend"):
         run_campaign(None, out, backend="sim", resume=True)
@@ -306,9 +305,9 @@ def test_resuming_a_complete_recording_does_not_contact_the_rig(tmp_path: Path) 
 def test_a_command_refused_for_a_latched_fault_names_the_fault_and_the_fix() -> None:
     camp = parse_campaign(quick("[20.0]", 1))
     with Session.connect("sim", camp) as s:
-        s.backend.sim.inject(estop=True)
+        s.rig.sim.inject(estop=True)
         deadline = time.monotonic() + 5.0
-        while s.device.status().state != m.State.FAULTED:
+        while s.rig.status().state != m.State.FAULTED:
             assert time.monotonic() < deadline, "the e-stop did not fault the simulated device"
             time.sleep(0.02)
         with pytest.raises(CycleInterrupted) as info:

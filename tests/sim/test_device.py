@@ -87,7 +87,7 @@ def test_nak_precedence(connect) -> None:
     assert isinstance(c.request(m.ClearFault()), m.Ack)
     assert c.status().state == m.State.IDLE
     assert nak(c.request(m.SetVacuum(target_pa=85001))) == m.NakCode.BAD_VALUE
-    assert nak(c.request(m.RunCycle(params=cycle_params(contact_depth_um=100001)))) == m.NakCode.BAD_VALUE
+    assert nak(c.request(m.RunCycle(params=cycle_params(approach_travel_um=100001)))) == m.NakCode.BAD_VALUE
 
 
 def test_duplicate_command_is_executed_once(connect) -> None:

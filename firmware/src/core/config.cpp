@@ -13,7 +13,7 @@ bool config_valid(const proto::DeviceConfig& c) {
 bool cycle_valid(const proto::CycleParams& p, const proto::DeviceConfig& c) {
   if (!proto::in_range(p)) return false;
   if (p.target_vacuum_pa > proto::device::kMaxVacuumPa || p.conditioning_pa > proto::device::kMaxVacuumPa) return false;
-  return p.contact_depth_um <= c.travel_um;
+  return p.approach_travel_um <= c.travel_um;
 }
 
 int32_t um_to_steps(int32_t um, uint16_t steps_per_mm) {

@@ -115,7 +115,7 @@ OpResult Cycle::poll(Device& d, uint32_t now_us, FaultInfo& fault) {
       break;
     case proto::Phase::approach:
       if (step_ == Step::run) {
-        int32_t target = um_to_steps(int32_t(p_.contact_depth_um), d.cfg_.steps_per_mm);
+        int32_t target = um_to_steps(int32_t(p_.approach_travel_um), d.cfg_.steps_per_mm);
         int32_t travel = um_to_steps(int32_t(d.cfg_.travel_um), d.cfg_.steps_per_mm);
         if (target > travel) {
           fault.code = proto::FaultCode::travel_limit;

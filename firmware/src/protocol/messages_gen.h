@@ -15,7 +15,7 @@ namespace jamrig {
 namespace proto {
 
 constexpr uint8_t kProtocolVersion = 1;
-constexpr uint32_t kSchemaHash = 0xFB883D97UL;
+constexpr uint32_t kSchemaHash = 0x7B1758CBUL;
 constexpr size_t kHeaderBytes = 3;
 constexpr size_t kCrcBytes = 2;
 constexpr size_t kMaxPayload = 120;
@@ -328,7 +328,7 @@ struct CycleParams {
   uint32_t target_vacuum_pa;  // kPa
   uint32_t down_speed_um_s;  // mm/s
   uint32_t lift_speed_um_s;  // mm/s
-  uint32_t contact_depth_um;  // mm
+  uint32_t approach_travel_um;  // mm
   uint32_t lift_travel_um;  // mm
   uint16_t settle_ms;  // s
   uint32_t conditioning_pa;  // kPa
@@ -341,7 +341,7 @@ inline void pack(const CycleParams& v, uint8_t* p) {
   put_u32(p + 0, static_cast<uint32_t>(v.target_vacuum_pa));
   put_u32(p + 4, static_cast<uint32_t>(v.down_speed_um_s));
   put_u32(p + 8, static_cast<uint32_t>(v.lift_speed_um_s));
-  put_u32(p + 12, static_cast<uint32_t>(v.contact_depth_um));
+  put_u32(p + 12, static_cast<uint32_t>(v.approach_travel_um));
   put_u32(p + 16, static_cast<uint32_t>(v.lift_travel_um));
   put_u16(p + 20, static_cast<uint16_t>(v.settle_ms));
   put_u32(p + 22, static_cast<uint32_t>(v.conditioning_pa));
@@ -354,7 +354,7 @@ inline void unpack(const uint8_t* p, CycleParams& v) {
   v.target_vacuum_pa = static_cast<uint32_t>(get_u32(p + 0));
   v.down_speed_um_s = static_cast<uint32_t>(get_u32(p + 4));
   v.lift_speed_um_s = static_cast<uint32_t>(get_u32(p + 8));
-  v.contact_depth_um = static_cast<uint32_t>(get_u32(p + 12));
+  v.approach_travel_um = static_cast<uint32_t>(get_u32(p + 12));
   v.lift_travel_um = static_cast<uint32_t>(get_u32(p + 16));
   v.settle_ms = static_cast<uint16_t>(get_u16(p + 20));
   v.conditioning_pa = static_cast<uint32_t>(get_u32(p + 22));
@@ -369,7 +369,7 @@ constexpr bool memory_is_wire(const CycleParams*) {
          offsetof(CycleParams, target_vacuum_pa) == 0 &&
          offsetof(CycleParams, down_speed_um_s) == 4 &&
          offsetof(CycleParams, lift_speed_um_s) == 8 &&
-         offsetof(CycleParams, contact_depth_um) == 12 &&
+         offsetof(CycleParams, approach_travel_um) == 12 &&
          offsetof(CycleParams, lift_travel_um) == 16 &&
          offsetof(CycleParams, settle_ms) == 20 &&
          offsetof(CycleParams, conditioning_pa) == 22 &&
@@ -385,7 +385,7 @@ inline bool in_range(const CycleParams& v) {
          int64_t(v.down_speed_um_s) <= 100000LL &&
          int64_t(v.lift_speed_um_s) >= 1LL &&
          int64_t(v.lift_speed_um_s) <= 100000LL &&
-         int64_t(v.contact_depth_um) <= 500000LL &&
+         int64_t(v.approach_travel_um) <= 500000LL &&
          int64_t(v.lift_travel_um) <= 500000LL &&
          int64_t(v.settle_ms) <= 60000LL &&
          int64_t(v.conditioning_pa) <= 100000LL &&
@@ -398,7 +398,7 @@ void for_each_field(const CycleParams& v, const char* prefix, F& f) {
   f(prefix, "target_vacuum_pa", int64_t(v.target_vacuum_pa));
   f(prefix, "down_speed_um_s", int64_t(v.down_speed_um_s));
   f(prefix, "lift_speed_um_s", int64_t(v.lift_speed_um_s));
-  f(prefix, "contact_depth_um", int64_t(v.contact_depth_um));
+  f(prefix, "approach_travel_um", int64_t(v.approach_travel_um));
   f(prefix, "lift_travel_um", int64_t(v.lift_travel_um));
   f(prefix, "settle_ms", int64_t(v.settle_ms));
   f(prefix, "conditioning_pa", int64_t(v.conditioning_pa));
@@ -660,7 +660,7 @@ inline size_t pack_payload(const RunCycle& v, uint8_t* p) {
   put_u32(p + 0, static_cast<uint32_t>(v.params.target_vacuum_pa));
   put_u32(p + 4, static_cast<uint32_t>(v.params.down_speed_um_s));
   put_u32(p + 8, static_cast<uint32_t>(v.params.lift_speed_um_s));
-  put_u32(p + 12, static_cast<uint32_t>(v.params.contact_depth_um));
+  put_u32(p + 12, static_cast<uint32_t>(v.params.approach_travel_um));
   put_u32(p + 16, static_cast<uint32_t>(v.params.lift_travel_um));
   put_u16(p + 20, static_cast<uint16_t>(v.params.settle_ms));
   put_u32(p + 22, static_cast<uint32_t>(v.params.conditioning_pa));
@@ -676,7 +676,7 @@ inline bool unpack_payload(const uint8_t* p, size_t n, RunCycle& v) {
   v.params.target_vacuum_pa = static_cast<uint32_t>(get_u32(p + 0));
   v.params.down_speed_um_s = static_cast<uint32_t>(get_u32(p + 4));
   v.params.lift_speed_um_s = static_cast<uint32_t>(get_u32(p + 8));
-  v.params.contact_depth_um = static_cast<uint32_t>(get_u32(p + 12));
+  v.params.approach_travel_um = static_cast<uint32_t>(get_u32(p + 12));
   v.params.lift_travel_um = static_cast<uint32_t>(get_u32(p + 16));
   v.params.settle_ms = static_cast<uint16_t>(get_u16(p + 20));
   v.params.conditioning_pa = static_cast<uint32_t>(get_u32(p + 22));

@@ -14,7 +14,7 @@ from jamrig.bench.figure import Figure
 GROUPS = {
     "jamrig.bench.wire_size": "wire bytes per sample vs Firmata and MAVLink v2",
     "jamrig.bench.firmware_size": "Uno flash and static RAM",
-    "jamrig.hil.bench": "firmware in simavr: safety timings, emulator speed, HIL smoke campaign",
+    "jamrig.bench.hil_speed": "firmware in simavr: safety timings, emulator speed, HIL smoke campaign",
     "jamrig.bench.firmware_timing": "firmware in simavr, cycle-exact: step ISR, jitter, command latency, loop period",
     "jamrig.bench.link_efficiency": "firmware in simavr at 115200 and 1 Mbaud: link efficiency, lossless rate",
     "jamrig.bench.host_speed": "host link decode rate, CPU at line rate, HDF5 write rate",

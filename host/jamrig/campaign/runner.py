@@ -10,7 +10,6 @@ from pathlib import Path
 from typing import Any
 
 from jamrig.backends import BACKENDS
-from jamrig.campaign.collector import CycleInterrupted
 from jamrig.campaign.config import Campaign, load_campaign, parse_campaign
 from jamrig.campaign.control import RunControl
 from jamrig.campaign.plan import PlannedCycle, make_plan
@@ -20,6 +19,7 @@ from jamrig.link import LinkError
 from jamrig.link.faults import FaultSpec
 from jamrig.recording import CycleData, Recording, RecordingWriter, read_recording
 from jamrig.recording.writer import read_journal
+from jamrig.rigs.base import CycleInterrupted
 from jamrig.samples import Calib, to_physical
 
 
@@ -207,23 +207,23 @@ def run_campaign(
         else:
             if control.stop_requested.is_set() and progress.done < progress.total:
                 ended = "stopped"
-        writer.finish(ended, session.link.stats.snapshot(), [{"kind": "end", "time": now_iso(), "ended": ended}])
+        writer.finish(ended, session.rig.link_counters(), [{"kind": "end", "time": now_iso(), "ended": ended}])
     except LinkError as exc:
         ended = f"interrupted: link lost: {exc}"
         if session.writer is not None:
-            session.writer.finish(ended, session.link.stats.snapshot())
+            session.writer.finish(ended, session.rig.link_counters())
         raise
     except BaseException as exc:  # whatever else goes wrong, the file says how the run ended
         ended = f"interrupted: {type(exc).__name__}: {exc}"
         if session.writer is not None:
             with contextlib.suppress(Exception):
-                session.writer.finish(ended, session.link.stats.snapshot(),
+                session.writer.finish(ended, session.rig.link_counters(),
                                       [{"kind": "end", "time": now_iso(), "ended": ended}])
         raise
     finally:
         session.close()
-    truth = getattr(session.backend.sim, "truth", None)
-    return RunResult(out, ended, cycles, session.link.stats.snapshot(), truth)
+    truth = getattr(session.rig.sim, "truth", None)
+    return RunResult(out, ended, cycles, session.rig.link_counters(), truth)
 
 
 def remaining(out: str | Path) -> int:

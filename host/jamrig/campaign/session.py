@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import datetime as dt
 import json
 from dataclasses import asdict, dataclass
@@ -10,21 +9,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import serial
 
 from jamrig import __version__
-from jamrig.backends import Backend, open_backend
-from jamrig.campaign.collector import CycleCollector, CycleInterrupted, RawCycle
+from jamrig.backends import open_backend
 from jamrig.campaign.config import Campaign, CampaignError, parse_campaign
 from jamrig.campaign.control import RunControl
 from jamrig.campaign.plan import PlannedCycle, plan_to_json
-from jamrig.device import Device, DeviceInfo
-from jamrig.link import Link, LinkError, LinkTiming, NakError
-from jamrig.link.faults import FaultSpec, FaultyPort
+from jamrig.device import DeviceInfo
+from jamrig.link.faults import FaultSpec
 from jamrig.protocol import contract
 from jamrig.protocol import messages as m
-from jamrig.protocol.explain import explain_fault
 from jamrig.recording import CycleData, RecordingWriter, RunMeta
+from jamrig.rigs.base import CycleInterrupted, RawCycle, Rig
 from jamrig.samples import Calib, to_physical
 
 DEFAULT_CAMPAIGN = 'name = "scripted"\n'
@@ -71,7 +67,7 @@ def cycle_params(c: Campaign, setpoint_kpa: float, cycle_id: int, opts: CycleOpt
         target_vacuum_pa=setpoint_kpa,
         down_speed_um_s=opts.down_speed_mm_s or mo.down_speed_mm_s,
         lift_speed_um_s=opts.lift_speed_mm_s or mo.lift_speed_mm_s,
-        contact_depth_um=mo.approach_travel_mm,
+        approach_travel_um=mo.approach_travel_mm,
         lift_travel_um=mo.lift_travel_mm,
         settle_ms=va.settle_s if opts.settle_s is None else opts.settle_s,
         conditioning_pa=va.conditioning_kpa,
@@ -100,23 +96,17 @@ def check_device_limits(campaign: Campaign, info: DeviceInfo) -> None:
 
 
 class Session:
-    """A connected, configured device. Use as a context manager; `close()` leaves the rig safe.
+    """A connected, configured rig (any `jamrig.rigs.Rig`). Use as a context manager; `close()` leaves it safe.
 
     >>> with Session.connect("sim", campaign) as s:          # doctest: +SKIP
     ...     cycle = s.run_cycle(40.0)
     ...     print(cycle.peak_force_n)
     """
 
-    def __init__(self, backend: Backend, campaign: Campaign, control: RunControl | None = None,
-                 link_faults: FaultSpec | None = None) -> None:
-        self.backend = backend
+    def __init__(self, rig: Rig, campaign: Campaign, control: RunControl | None = None) -> None:
+        self.rig = rig
         self.campaign = campaign
         self.control = control or RunControl()
-        port: Any = backend.url
-        if link_faults is not None:
-            port = FaultyPort(serial.serial_for_url(backend.url, baudrate=backend.baudrate, timeout=0.02), link_faults)
-        self.link = Link(port, baudrate=backend.baudrate)
-        self.device = Device(self.link)
         self.info: DeviceInfo | None = None
         self.config: m.DeviceConfig | None = None
         self.writer: RecordingWriter | None = None
@@ -128,20 +118,21 @@ class Session:
     def connect(cls, backend: str = "sim", campaign: Campaign | str | Path | None = None, *, port: str | None = None,
                 baudrate: int = 115200, effects: Any = None, seed: int = 0, realtime: bool = False,
                 control: RunControl | None = None, link_faults: FaultSpec | None = None) -> Session:
-        """Opens a backend, does the handshake and pushes the campaign's configuration."""
+        """Opens the backend by name (jamrig.backends), then `open`."""
         if campaign is None:
             campaign = parse_campaign(DEFAULT_CAMPAIGN, require_plan=False)
         elif not isinstance(campaign, Campaign):
             from jamrig.campaign.config import load_campaign
 
             campaign = load_campaign(campaign)
-        be = open_backend(backend, campaign, port=port, baudrate=baudrate, effects=effects, seed=seed,
-                          realtime=realtime)
-        try:
-            s = cls(be, campaign, control, link_faults)
-        except Exception:
-            be.close()
-            raise
+        rig = open_backend(backend, campaign, port=port, baudrate=baudrate, effects=effects, seed=seed,
+                           realtime=realtime, link_faults=link_faults)
+        return cls.open(rig, campaign, control)
+
+    @classmethod
+    def open(cls, rig: Rig, campaign: Campaign, control: RunControl | None = None) -> Session:
+        """A session on an opened rig: handshake, the campaign against the device's limits, configuration."""
+        s = cls(rig, campaign, control)
         try:
             check_device_limits(campaign, s.handshake())
             s.configure()
@@ -151,9 +142,7 @@ class Session:
         return s
 
     def handshake(self) -> DeviceInfo:
-        """HELLO, with the keepalive already running: HELLO arms the device's watchdog."""
-        self.device.start_heartbeat()
-        self.info = self.device.hello()
+        self.info = self.rig.connect()
         return self.info
 
     def configure(self, sample_rate_hz: int | None = None) -> m.DeviceConfig:
@@ -162,15 +151,7 @@ class Session:
         if cfg.sample_rate_hz > self.info.max_sample_rate_hz:
             raise ValueError(f"sample rate {cfg.sample_rate_hz} Hz: above the device maximum of "
                              f"{self.info.max_sample_rate_hz} Hz")
-        st = self.device.status()
-        if st.state == m.State.FAULTED:
-            self.device.clear_fault()
-        self.device.set_config(cfg)
-        self.config = self.device.get_config()
-        if self.config.heartbeat_timeout_ms != cfg.heartbeat_timeout_ms:
-            raise LinkError(f"device reports a {self.config.heartbeat_timeout_ms} ms watchdog after being set to "
-                            f"{cfg.heartbeat_timeout_ms} ms")
-        self.link.set_timing(LinkTiming.for_watchdog(contract.physical(self.config, "heartbeat_timeout_ms")))
+        self.config = self.rig.configure(cfg)
         return self.config
 
     @property
@@ -184,8 +165,8 @@ class Session:
         """Creates the recording file; every later cycle is added to it."""
         assert self.info is not None and self.config is not None
         writer = RecordingWriter(path)
-        writer.create(self.run_meta(plan or [], order_seed), self.link.stats.snapshot())
-        writer.log([{"kind": "start", "time": now_iso(), "backend": self.backend.name}])
+        writer.create(self.run_meta(plan or [], order_seed), self.rig.link_counters())
+        writer.log([{"kind": "start", "time": now_iso(), "backend": self.rig.name}])
         self.writer = writer
 
     def run_meta(self, plan: list[PlannedCycle], order_seed: int) -> RunMeta:
@@ -193,10 +174,10 @@ class Session:
         return RunMeta(
             created=now_iso(), host_version=__version__, firmware_version=self.info.firmware_version,
             protocol_schema_hash=f"0x{self.info.schema_hash:08X}", device_kind=self.info.device_kind,
-            backend=self.backend.name, campaign_toml=self.campaign.source_text, campaign_name=self.campaign.name,
+            backend=self.rig.name, campaign_toml=self.campaign.source_text, campaign_name=self.campaign.name,
             order_seed=order_seed, calibration=json.dumps(asdict(self.config)),
             plan=json.dumps(plan_to_json(plan)),
-            port=self.backend.url if self.backend.name == "serial" else "", baudrate=self.backend.baudrate,
+            port=self.rig.url if self.rig.name in ("serial", "replay") else "", baudrate=self.rig.baudrate,
         )
 
     # ------------------------------------------------------------------ cycles
@@ -213,54 +194,24 @@ class Session:
         self._cycle_counter += 1
         index = plan_index if plan_index is not None else self._cycle_counter
         params = cycle_params(self.campaign, setpoint_kpa, index, options or CycleOptions())
-        collector = CycleCollector(self.link, self.control, on_phase=self.on_phase, on_rows=self._journal_rows)
         started = now_iso()
-        raw = RawCycle()
         if self.writer is not None:
             self.writer.begin_journal(index, setpoint_kpa, repeat, started)
-        collector.drain()
         try:
-            self._start_cycle(params)
-            collector.collect(params.cycle_id, raw, self.device.abort, self.device.status)
-        except (CycleInterrupted, LinkError) as exc:
-            if isinstance(exc, NakError):
-                exc = CycleInterrupted("interrupted", self._refusal(exc))
-            elif isinstance(exc, LinkError):
-                exc = CycleInterrupted("interrupted", f"link lost: {exc}")
-            self.device.safe_state()
+            raw = self.rig.run_cycle(params, self.control, self.on_phase, self._journal_rows)
+        except CycleInterrupted as exc:
+            raw = exc.raw or RawCycle()
             cycle = self._make_cycle(raw, index, setpoint_kpa, repeat, started, exc.status, exc.fault, params)
             if self.writer is not None:
-                self.writer.add_cycle(cycle, self.link.stats.snapshot(),
+                self.writer.add_cycle(cycle, self.rig.link_counters(),
                                       [{"kind": "cycle_" + exc.status, "time": now_iso(), "plan_index": index,
                                         "reason": exc.reason}])
             exc.cycle = cycle  # type: ignore[attr-defined]
             raise exc from None
         cycle = self._make_cycle(raw, index, setpoint_kpa, repeat, started, "complete", "none", params)
         if self.writer is not None:
-            self.writer.add_cycle(cycle, self.link.stats.snapshot())
+            self.writer.add_cycle(cycle, self.rig.link_counters())
         return cycle
-
-    def _start_cycle(self, params: m.CycleParams, idle_timeout_s: float = 15.0) -> None:
-        """RUN_CYCLE; a device still finishing something (NAK busy) gets time to become idle once."""
-        try:
-            self.device.run_cycle(params)
-        except NakError as exc:
-            if exc.code != m.NakCode.BUSY:
-                raise
-            st = self.device.wait_idle(idle_timeout_s)
-            if st.state != m.State.IDLE:
-                raise
-            self.device.run_cycle(params)
-
-    def _refusal(self, exc: NakError) -> str:
-        """A refusal as the operator reads it: for a latched fault, which one, what it means and what to do."""
-        if exc.code != m.NakCode.FAULTED:
-            return f"{exc}: {contract.NAK_TEXT.get(exc.code, '')}"
-        try:
-            st = self.device.status()
-        except LinkError:
-            return f"{exc} (the fault could not be read: the link failed)"
-        return f"{exc}: device fault {explain_fault(st.fault).sentence}"
 
     def _journal_rows(self, rows: list) -> None:
         if self.writer is not None:
@@ -293,7 +244,7 @@ class Session:
         """What a cycle runs on: the backend and the device's own identity from its handshake."""
         info = self.info
         return {
-            "backend": self.backend.name,
+            "backend": self.rig.name,
             "device_kind": info.device_kind if info is not None else "",
             "firmware_version": info.firmware_version if info is not None else "",
             "schema_hash": f"0x{info.schema_hash:08X}" if info is not None else "",
@@ -302,16 +253,8 @@ class Session:
     # ------------------------------------------------------------------ shutdown
 
     def close(self) -> None:
-        """Stops the heartbeat, leaves the rig in the safe state, closes link and backend."""
-        try:
-            self.device.stop_heartbeat()
-            if self.link.alive:
-                self.device.safe_state()
-                with contextlib.suppress(LinkError):
-                    self.device.bye()
-        finally:
-            self.link.close()
-            self.backend.close()
+        """Leaves the rig in the safe state and releases it."""
+        self.rig.close()
 
     def __enter__(self) -> Session:
         return self

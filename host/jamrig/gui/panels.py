@@ -81,9 +81,8 @@ class ConnectionPanel(QtWidgets.QGroupBox):
         self._backend_changed(self.backend.currentText())
 
     def _backend_changed(self, name: str) -> None:
-        serial = name == "serial"
-        self.port.setEnabled(serial)
-        self.refresh.setEnabled(serial)
+        self.port.setEnabled(name in ("serial", "replay"))  # a serial port, or the recording to play back
+        self.refresh.setEnabled(name == "serial")
 
     @property
     def backend_name(self) -> str:

@@ -18,8 +18,8 @@ from jamrig.campaign.config import Campaign
 from jamrig.campaign.control import RunControl
 from jamrig.campaign.runner import Progress, RunResult, run_campaign
 from jamrig.campaign.session import Session
-from jamrig.device import Device, DeviceInfo
-from jamrig.link import Link, LinkError
+from jamrig.device import DeviceInfo
+from jamrig.link import LinkError
 from jamrig.protocol import messages as m
 from jamrig.samples import Calib
 
@@ -180,7 +180,7 @@ class CampaignWorker:
 
     def link_stats(self) -> dict[str, float] | None:
         s = self._session
-        return s.link.stats.snapshot() if s is not None else None
+        return s.rig.link_counters() if s is not None else None
 
     # ------------------------------------------------------------------ run thread
 
@@ -206,16 +206,16 @@ class CampaignWorker:
         self._session = session
         session.on_rows = self._on_rows
         assert session.info is not None and session.config is not None
-        self.uiq.post(self.sink.run_session, SessionInfo(session.backend.name, session.backend.url, session.info,
+        self.uiq.post(self.sink.run_session, SessionInfo(session.rig.name, session.rig.url, session.info,
                                                          session.calib, session.config.sample_rate_hz))
         original_close = session.close
 
         def close_reporting_rig_state() -> None:
             """run_campaign closes the session last; read STATUS after the safe state, then close."""
             try:
-                if session.link.alive:
-                    session.device.safe_state()
-                    self.uiq.post(self.sink.run_rig_state, RigState.from_status(session.device.status()))
+                if session.rig.alive:
+                    session.rig.safe_state()
+                    self.uiq.post(self.sink.run_rig_state, RigState.from_status(session.rig.status()))
             except LinkError:
                 pass
             finally:
@@ -236,31 +236,23 @@ class CampaignWorker:
 
 def probe_device(backend: str, port: str | None, campaign: Campaign | None) -> tuple[DeviceInfo, RigState]:
     """Handshake and STATUS (nothing moves): what is connected and in which state."""
-    be = open_backend(backend, campaign, port=port)
+    rig = open_backend(backend, campaign, port=port)
     try:
-        with Link(be.url, baudrate=be.baudrate) as link:
-            dev = Device(link)
-            info = dev.hello()
-            state = RigState.from_status(dev.status())
-            dev.bye()
-            return info, state
+        info = rig.connect()
+        return info, RigState.from_status(rig.status())
     finally:
-        be.close()
+        rig.close()
 
 
 def clear_device_fault(backend: str, port: str | None, campaign: Campaign | None) -> RigState:
     """CLEAR_FAULT (the device stays in the safe state); returns the state afterwards."""
-    be = open_backend(backend, campaign, port=port)
+    rig = open_backend(backend, campaign, port=port)
     try:
-        with Link(be.url, baudrate=be.baudrate) as link:
-            dev = Device(link)
-            dev.hello()
-            dev.clear_fault()
-            dev.vent()
-            dev.bye()
-            return RigState.from_status(dev.status())
+        rig.connect()
+        rig.clear_fault()
+        return RigState.from_status(rig.status())
     finally:
-        be.close()
+        rig.close()
 
 
 class Pump(QtCore.QObject):

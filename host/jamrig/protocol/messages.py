@@ -11,7 +11,7 @@ from enum import IntEnum, IntFlag
 from typing import ClassVar, Union
 
 PROTOCOL_VERSION = 1
-SCHEMA_HASH = 0xFB883D97
+SCHEMA_HASH = 0x7B1758CB
 HEADER_BYTES = 3
 CRC_BYTES = 2
 MAX_PAYLOAD = 120
@@ -174,7 +174,7 @@ class CycleParams:
     target_vacuum_pa: int = 0  # kPa
     down_speed_um_s: int = 0  # mm/s
     lift_speed_um_s: int = 0  # mm/s
-    contact_depth_um: int = 0  # mm
+    approach_travel_um: int = 0  # mm
     lift_travel_um: int = 0  # mm
     settle_ms: int = 0  # s
     conditioning_pa: int = 0  # kPa
@@ -184,11 +184,11 @@ class CycleParams:
 
     _S: ClassVar[struct.Struct] = struct.Struct("<IIIIIHIBBH")
     SIZE: ClassVar[int] = 30
-    LIMITS: ClassVar[dict[str, tuple[int, int]]] = {"target_vacuum_pa": (0, 100000), "down_speed_um_s": (1, 100000), "lift_speed_um_s": (1, 100000), "contact_depth_um": (0, 500000), "lift_travel_um": (0, 500000), "settle_ms": (0, 60000), "conditioning_pa": (0, 100000), "conditioning_pulses": (0, 10), "reapply_count": (0, 10), "cycle_id": (0, 65535)}
-    UNITS: ClassVar[dict[str, tuple[str, float]]] = {"target_vacuum_pa": ("kPa", 0.001), "down_speed_um_s": ("mm/s", 0.001), "lift_speed_um_s": ("mm/s", 0.001), "contact_depth_um": ("mm", 0.001), "lift_travel_um": ("mm", 0.001), "settle_ms": ("s", 0.001), "conditioning_pa": ("kPa", 0.001), "conditioning_pulses": ("1", 1), "reapply_count": ("1", 1), "cycle_id": ("1", 1)}
+    LIMITS: ClassVar[dict[str, tuple[int, int]]] = {"target_vacuum_pa": (0, 100000), "down_speed_um_s": (1, 100000), "lift_speed_um_s": (1, 100000), "approach_travel_um": (0, 500000), "lift_travel_um": (0, 500000), "settle_ms": (0, 60000), "conditioning_pa": (0, 100000), "conditioning_pulses": (0, 10), "reapply_count": (0, 10), "cycle_id": (0, 65535)}
+    UNITS: ClassVar[dict[str, tuple[str, float]]] = {"target_vacuum_pa": ("kPa", 0.001), "down_speed_um_s": ("mm/s", 0.001), "lift_speed_um_s": ("mm/s", 0.001), "approach_travel_um": ("mm", 0.001), "lift_travel_um": ("mm", 0.001), "settle_ms": ("s", 0.001), "conditioning_pa": ("kPa", 0.001), "conditioning_pulses": ("1", 1), "reapply_count": ("1", 1), "cycle_id": ("1", 1)}
 
     def pack(self) -> bytes:
-        return self._S.pack(self.target_vacuum_pa, self.down_speed_um_s, self.lift_speed_um_s, self.contact_depth_um, self.lift_travel_um, self.settle_ms, self.conditioning_pa, self.conditioning_pulses, self.reapply_count, self.cycle_id)
+        return self._S.pack(self.target_vacuum_pa, self.down_speed_um_s, self.lift_speed_um_s, self.approach_travel_um, self.lift_travel_um, self.settle_ms, self.conditioning_pa, self.conditioning_pulses, self.reapply_count, self.cycle_id)
 
     @classmethod
     def unpack_from(cls, buf: bytes, offset: int = 0) -> CycleParams:
@@ -412,14 +412,14 @@ class RunCycle:
     UNITS: ClassVar[dict[str, tuple[str, float]]] = {}
 
     def pack_payload(self) -> bytes:
-        return self._S.pack(self.params.target_vacuum_pa, self.params.down_speed_um_s, self.params.lift_speed_um_s, self.params.contact_depth_um, self.params.lift_travel_um, self.params.settle_ms, self.params.conditioning_pa, self.params.conditioning_pulses, self.params.reapply_count, self.params.cycle_id)
+        return self._S.pack(self.params.target_vacuum_pa, self.params.down_speed_um_s, self.params.lift_speed_um_s, self.params.approach_travel_um, self.params.lift_travel_um, self.params.settle_ms, self.params.conditioning_pa, self.params.conditioning_pulses, self.params.reapply_count, self.params.cycle_id)
 
     @classmethod
     def unpack_payload(cls, p: bytes) -> RunCycle:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(params=CycleParams(target_vacuum_pa=v[0], down_speed_um_s=v[1], lift_speed_um_s=v[2], contact_depth_um=v[3], lift_travel_um=v[4], settle_ms=v[5], conditioning_pa=v[6], conditioning_pulses=v[7], reapply_count=v[8], cycle_id=v[9]))
+        return cls(params=CycleParams(target_vacuum_pa=v[0], down_speed_um_s=v[1], lift_speed_um_s=v[2], approach_travel_um=v[3], lift_travel_um=v[4], settle_ms=v[5], conditioning_pa=v[6], conditioning_pulses=v[7], reapply_count=v[8], cycle_id=v[9]))
 
 
 @dataclass(frozen=True, slots=True)

@@ -39,7 +39,7 @@ class RunMeta:
     calibration: str  # JSON
     plan: str  # JSON
     ended: str = "running"
-    port: str = ""  # the serial port of --backend serial (empty for the simulated backends)
+    port: str = ""  # the serial port of --backend serial, the played-back file of replay (empty otherwise)
     baudrate: int = 115200
 
 

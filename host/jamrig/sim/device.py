@@ -20,8 +20,9 @@ import threading
 import time
 import tty
 
+from jamrig.sim.cycle import CycleTruth
 from jamrig.sim.effects import Effects
-from jamrig.sim.firmware import CycleTruth, SimFirmware
+from jamrig.sim.firmware import SimFirmware
 from jamrig.sim.params import RigParams
 from jamrig.sim.plant import PlantFaults
 

@@ -1,57 +1,34 @@
-"""SimFirmware: DEVICE.md implemented in Python on a virtual 1 ms control loop, bytes in and bytes out, no I/O."""
+"""SimFirmware: DEVICE.md implemented in Python on a virtual 1 ms control loop, bytes in and bytes out, no I/O.
+
+Laid out as firmware/src/core: this module is the device (state, control loop, safe state, faults), with
+`commands.py` (device.cpp), `cycle.py` (cycle.cpp, homing.cpp), `link.py` and `telemetry.py`.
+"""
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable, Generator
-from dataclasses import dataclass, field
 
 from jamrig.protocol import contract
 from jamrig.protocol import messages as m
+from jamrig.sim.commands import Commands
+from jamrig.sim.cycle import CycleTasks, CycleTruth, Trip
 from jamrig.sim.effects import Effects
 from jamrig.sim.link import SimLink
 from jamrig.sim.motion import Motion
 from jamrig.sim.params import RigParams
-from jamrig.sim.plant import GripTruth, Plant
+from jamrig.sim.plant import Plant
 from jamrig.sim.telemetry import SimTelemetry
 
-FW_VERSION = (0, 1, 0)
 TICK_US = 1000
 TICK_S = TICK_US * 1e-6
-INFO_MAX_SAMPLE_RATE_HZ = 520  # the firmware's INFO at 115200 baud (core/config.h; conformance checks both)
-BUILD_FLAGS = 0b010  # bit 1: e-stop input
 TX_ROOM = 64  # a SAMPLES frame is queued only when at most this many bytes wait in the UART buffer
 D = contract.DEVICE  # the limits and timings every device shares (messages.toml [device])
 
 F = m.FaultCode
 
 
-class _Trip(Exception):
-    """Raised inside a task generator to latch a fault from the control loop."""
-
-    def __init__(self, code: int, value_a: int = 0, value_b: int = 0) -> None:
-        super().__init__(code)
-        self.code, self.value_a, self.value_b = code, value_a, value_b
-
-
-@dataclass
-class CycleTruth:
-    """What really happened in one RUN_CYCLE (for tests): the plant's true peak and vacuum."""
-
-    cycle_id: int
-    target_vacuum_kpa: float
-    status: int = m.CycleStatus.COMPLETE
-    fault: int = F.NONE
-    peak_force_n: float = float("-inf")  # largest true force in phase 6
-    peak_force_sampled_n: float = float("-inf")  # largest true force at an HX711 conversion in phase 6
-    peak_counts: int = 0  # what CYCLE_RESULT reported
-    peak_position_steps: int = 0
-    vacuum_at_peak_kpa: float = 0.0  # true vacuum when the true peak occurred
-    grip: GripTruth | None = None
-    effects: dict[str, dict[str, float]] = field(default_factory=dict)
-
-
-class SimFirmware:
+class SimFirmware(Commands, CycleTasks):
     """The device: `feed(bytes)` for what the host sends, `tick()` per virtual ms, `wire` for what it sends.
 
     The virtual UART carries baud/10 bytes per virtual second from `tx` into `wire`. `wall_clock` is
@@ -123,95 +100,6 @@ class SimFirmware:
 
     def _emit(self, event: m.Message) -> None:
         self.link.event(event)
-
-    # ===========================================================================================
-    # commands
-    def _nak(self, msg: m.Message, code: int) -> m.Nak:
-        return m.Nak(command_id=msg.ID, error=code)
-
-    def _execute(self, msg: m.Message) -> m.Message | None:
-        mid = msg.ID
-        if isinstance(msg, m.Hello):
-            self.linked = msg.schema_hash == m.SCHEMA_HASH
-        elif isinstance(msg, m.Heartbeat):
-            return None  # not answered; receiving it restarted the watchdog
-        if not self.linked and mid in contract.NEED_HELLO:
-            return self._nak(msg, m.NakCode.NO_HELLO)
-        if self.state == m.State.FAULTED and mid not in contract.WHEN_FAULTED:
-            return self._nak(msg, m.NakCode.FAULTED)
-        if mid in contract.NEED_IDLE and self.state != m.State.IDLE:
-            return self._nak(msg, m.NakCode.BUSY)
-        cfg = self.config
-        ack = m.Ack(command_id=mid)
-        if isinstance(msg, m.Hello):
-            return m.Info(protocol_version=m.PROTOCOL_VERSION, schema_hash=m.SCHEMA_HASH, fw_major=FW_VERSION[0],
-                          fw_minor=FW_VERSION[1], fw_patch=FW_VERSION[2], device_kind=m.DeviceKind.SIMULATED,
-                          build_flags=BUILD_FLAGS, max_vacuum_pa=D.max_vacuum_pa, travel_um=cfg.travel_um,
-                          max_sample_rate_hz=INFO_MAX_SAMPLE_RATE_HZ, samples_per_frame=D.samples_per_frame)
-        if isinstance(msg, m.GetConfig):
-            return m.Config(config=cfg)
-        if isinstance(msg, m.GetStatus):
-            return self.status()
-        if isinstance(msg, m.SetConfig):
-            c = msg.config
-            if c.out_of_range() or c.hx711_rate_hz not in (10, 80) or c.sample_rate_hz > INFO_MAX_SAMPLE_RATE_HZ:
-                return self._nak(msg, m.NakCode.BAD_VALUE)
-            self._apply_config(c)
-            return ack
-        if isinstance(msg, m.Home):
-            self._start_task(self._home(), m.State.BUSY)
-            return ack
-        if isinstance(msg, m.Tare):
-            self._start_task(self._tare(), m.State.BUSY)
-            return ack
-        if isinstance(msg, m.Move):
-            if not (0 <= msg.target_um <= cfg.travel_um and 0 < msg.speed_um_s <= cfg.max_speed_um_s):
-                return self._nak(msg, m.NakCode.BAD_VALUE)
-            if not self.homed:
-                return self._nak(msg, m.NakCode.NOT_HOMED)
-            self._start_task(self._move(self._um_to_steps(msg.target_um), msg.speed_um_s), m.State.BUSY)
-            return ack
-        if isinstance(msg, m.SetVacuum):
-            if msg.target_pa > D.max_vacuum_pa:
-                return self._nak(msg, m.NakCode.BAD_VALUE)
-            self._set_target(msg.target_pa)
-            self._reach = None
-            if msg.target_pa > 0 and self.state != m.State.CYCLE:
-                self._reach = (msg.target_pa, self.t_us + cfg.pressure_timeout_ms * 1000)
-            return ack
-        if isinstance(msg, m.Vent):
-            self._set_target(0)
-            self._reach = None
-            return ack
-        if isinstance(msg, m.RunCycle):
-            p = msg.params
-            if (p.out_of_range() or p.target_vacuum_pa > D.max_vacuum_pa
-                    or p.conditioning_pa > D.max_vacuum_pa or p.contact_depth_um > cfg.travel_um):
-                return self._nak(msg, m.NakCode.BAD_VALUE)
-            self.cycle = p
-            self.cycle_truths.append(CycleTruth(cycle_id=p.cycle_id, target_vacuum_kpa=p.target_vacuum_pa / 1000.0,
-                                                effects={k: dict(vars(v)) for k, v in self.effects.active().items()}))
-            self._start_task(self._cycle(p), m.State.CYCLE)
-            return ack
-        if isinstance(msg, m.Abort | m.Bye):
-            if isinstance(msg, m.Bye):
-                self.linked = False
-            running = self.phase
-            self._safe_state()
-            if self.state != m.State.FAULTED:
-                self.state = m.State.IDLE
-            if self.cycle is not None:
-                self.link.after_reply.append(lambda: self._end_cycle(m.CycleStatus.ABORTED, F.ABORTED, running))
-            self.phase = m.Phase.IDLE
-            return ack
-        if isinstance(msg, m.ClearFault):
-            if self.state == m.State.FAULTED:
-                if self.fault in (F.LIMIT_SWITCH, F.HOMING_FAILED):
-                    self.homed = False
-                self.state = m.State.IDLE
-                self.fault = F.NONE
-            return ack
-        return self._nak(msg, m.NakCode.UNKNOWN_COMMAND)
 
     def _apply_config(self, c: m.DeviceConfig) -> None:
         self.config = c
@@ -341,7 +229,7 @@ class SimFirmware:
                 if self.state in (m.State.BUSY, m.State.CYCLE):
                     self.state = m.State.IDLE
                 self.phase = m.Phase.IDLE
-            except _Trip as trip:
+            except Trip as trip:
                 self.task = None
                 self._fault(trip.code, trip.value_a, trip.value_b)
         steps = self.motion.tick(TICK_S) if self.motion.active else 0
@@ -373,131 +261,6 @@ class SimFirmware:
             tr.vacuum_at_peak_kpa = self.plant.vacuum_kpa
         if self._new_conv and f > tr.peak_force_sampled_n:
             tr.peak_force_sampled_n = f
-
-    # ===========================================================================================
-    # tasks (generators: one `yield` per control tick)
-    def _home(self) -> Generator[None, None, None]:
-        cfg = self.config
-        self.motor_enabled = True
-        if self.limit:
-            self.motion.reset(0)
-            self.position_steps = 0
-            self.homed = True
-            return
-        self.homed = False
-        max_steps = round((cfg.travel_um + D.homing_extra_um) * cfg.steps_per_mm / 1000)
-        start = self.position_steps
-        self.motion.start(start - max_steps, cfg.home_speed_um_s * cfg.steps_per_mm / 1000,
-                          cfg.accel_um_s2 * cfg.steps_per_mm / 1000)
-        self.homing = True
-        while True:
-            yield
-            if self.limit:
-                self.motion.reset(0)
-                self.position_steps = 0
-                self.homing = False
-                self.homed = True
-                return
-            if not self.motion.active:
-                self.homing = False
-                raise _Trip(F.HOMING_FAILED, start - self.position_steps)
-
-    def _tare(self) -> Generator[None, None, None]:
-        got: list[int] = []
-        waited_from = self.t_us
-        while len(got) < D.tare_conversions:
-            yield
-            if self._new_conv:
-                got.append(self.load_raw)
-                waited_from = self.t_us
-            elif self.t_us - waited_from > D.conversion_timeout_ms * 1000:
-                raise _Trip(F.LOAD_CELL_TIMEOUT, (self.t_us - waited_from) // 1000)
-        self.tare_offset = round(sum(got) / len(got))
-        c = self.load_raw - self.tare_offset
-        self.load_counts = c if self.config.load_counts_per_n >= 0 else -c
-        self.tared = True
-
-    def _move(self, target_steps: int, speed_um_s: int) -> Generator[None, None, None]:
-        cfg = self.config
-        self.motor_enabled = True
-        self.motion.start(target_steps, speed_um_s * cfg.steps_per_mm / 1000, cfg.accel_um_s2 * cfg.steps_per_mm / 1000)
-        while self.motion.active:
-            yield
-
-    def _wait_us(self, us: int) -> Generator[None, None, None]:
-        end = self.t_us + us
-        while self.t_us < end:
-            yield
-
-    def _wait_within(self, target_pa: int) -> Generator[None, None, None]:
-        cfg = self.config
-        deadline = self.t_us + cfg.pressure_timeout_ms * 1000
-        while abs(self.vacuum_pa - target_pa) > cfg.pressure_tolerance_pa:
-            if self.t_us >= deadline:
-                raise _Trip(F.PRESSURE_TIMEOUT, self.vacuum_pa, target_pa)
-            yield
-
-    def _wait_vented(self) -> Generator[None, None, None]:
-        cfg = self.config
-        deadline = self.t_us + cfg.pressure_timeout_ms * 1000
-        while self.vacuum_pa >= cfg.pressure_tolerance_pa:
-            if self.t_us >= deadline:
-                raise _Trip(F.PRESSURE_TIMEOUT, self.vacuum_pa, 0)
-            yield
-
-    def _phase(self, phase: int, body: Generator[None, None, None]) -> Generator[None, None, None]:
-        assert self.cycle is not None
-        cid = self.cycle.cycle_id
-        self.phase = phase
-        self._emit(m.PhaseEvent(cycle_id=cid, phase=phase, entered=1, t_us=self.t_us & 0xFFFFFFFF))
-        yield from body
-        self._emit(m.PhaseEvent(cycle_id=cid, phase=phase, entered=0, t_us=self.t_us & 0xFFFFFFFF))
-
-    def _cycle(self, p: m.CycleParams) -> Generator[None, None, None]:
-        self._peak_counts = None
-        self._peak_pos = 0
-        self._grips_before = len(self.plant.grips)
-        yield from self._phase(m.Phase.HOME, self._home())
-        yield from self._phase(m.Phase.TARE, self._tare())
-        yield from self._phase(m.Phase.CONDITION, self._condition(p))
-        yield from self._phase(m.Phase.APPROACH, self._approach(p))
-        yield from self._phase(m.Phase.JAM, self._jam(p))
-        yield from self._phase(m.Phase.LIFT, self._lift(p))
-        self._end_cycle(m.CycleStatus.COMPLETE, F.NONE, 0)
-
-    def _condition(self, p: m.CycleParams) -> Generator[None, None, None]:
-        for _ in range(p.conditioning_pulses):
-            self._set_target(p.conditioning_pa)
-            yield from self._wait_within(p.conditioning_pa)
-            yield from self._wait_us(D.condition_hold_ms * 1000)
-            self._set_target(0)
-            yield from self._wait_vented()
-
-    def _approach(self, p: m.CycleParams) -> Generator[None, None, None]:
-        target = self._um_to_steps(p.contact_depth_um)
-        if p.contact_depth_um > self.config.travel_um:
-            raise _Trip(F.TRAVEL_LIMIT, target)
-        yield from self._move(target, p.down_speed_um_s)
-
-    def _jam(self, p: m.CycleParams) -> Generator[None, None, None]:
-        if p.target_vacuum_pa == 0:
-            self._set_target(0)
-            yield from self._wait_us(p.settle_ms * 1000)
-            return
-        self._set_target(p.target_vacuum_pa)
-        yield from self._wait_within(p.target_vacuum_pa)
-        yield from self._wait_us(p.settle_ms * 1000)
-        for _ in range(p.reapply_count):
-            yield from self._wait_within(p.target_vacuum_pa)
-            yield from self._wait_us(p.settle_ms * 1000)
-
-    def _lift(self, p: m.CycleParams) -> Generator[None, None, None]:
-        target = max(0, self.position_steps - self._um_to_steps(p.lift_travel_um))
-        self._track_peak()
-        yield from self._move(target, p.lift_speed_um_s)
-        self._set_target(0)
-        yield from self._wait_vented()
-
 
 def _i32(v: int) -> int:
     """Clamp to the wire's i32 range."""

@@ -1,4 +1,5 @@
-"""Collects one cycle's telemetry and events from the link and converts them to physical units."""
+"""Collects one cycle's telemetry and events from a jamrig-protocol link: samples in counter order with their gaps
+counted, phase events, the result or the fault."""
 
 from __future__ import annotations
 
@@ -7,40 +8,14 @@ import dataclasses
 import queue
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 from jamrig.campaign.control import RunControl
 from jamrig.link import Link, LinkError
 from jamrig.link.link import Received
 from jamrig.protocol import messages as m
 from jamrig.protocol.explain import explain_fault
+from jamrig.rigs.base import CycleInterrupted, RawCycle
 from jamrig.samples import row_of
-
-
-class CycleInterrupted(Exception):
-    """The cycle did not finish normally; `status` is aborted, faulted or interrupted."""
-
-    def __init__(self, status: str, reason: str, fault: str = "none") -> None:
-        super().__init__(reason)
-        self.status = status
-        self.reason = reason
-        self.fault = fault
-
-
-@dataclass
-class RawCycle:
-    rows: list[tuple[int, ...]] = field(default_factory=list)  # raw rows (jamrig.samples.RAW_COLUMNS)
-    events: list[dict] = field(default_factory=list)
-    t0_us: int | None = None
-    result: m.CycleResult | None = None
-    fault: m.Fault | None = None
-    samples_lost: int = 0
-    last_counter: int | None = None
-    last_phase: int = 0
-    idle_after: int = 0  # phase-0 samples seen after the cycle's samples (the cycle is over)
-    last_t_us: int | None = None  # device time of the last sample seen
-    result_lost: bool = False  # CYCLE_RESULT never arrived; the end was seen in the telemetry
-
 
 TAIL_S = 0.5  # how long the samples still in flight after a CYCLE_RESULT are waited for
 
@@ -196,9 +171,10 @@ class CycleCollector:
                         self.on_phase(s.phase)
                 counter = (msg.first_counter + i) & 0xFFFFFFFF
                 if raw.last_counter is not None:
-                    gap = (counter - raw.last_counter - 1) & 0xFFFFFFFF
-                    if gap < 0x80000000:
-                        raw.samples_lost += gap
+                    if not _after(counter, raw.last_counter):
+                        raw.samples_repeated += 1  # a frame seen twice: its samples are recorded once
+                        continue
+                    raw.samples_lost += (counter - raw.last_counter - 1) & 0xFFFFFFFF
                 raw.last_counter = counter
                 rows.append(row_of(counter, s))
             raw.rows.extend(rows)

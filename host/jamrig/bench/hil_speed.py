@@ -43,7 +43,7 @@ def smoke_figures() -> list[Figure]:
         result = run_campaign(SMOKE, Path(tmp) / "smoke-hil.h5", backend="hil", seed=0,
                               on_session=lambda s: held.setdefault("s", s))
         wall = time.perf_counter() - t0
-    stats = held["s"].backend.sim.stats()  # type: ignore[attr-defined]
+    stats = held["s"].rig.sim.stats()  # type: ignore[attr-defined]
     speed = float(stats["speed"])
     return [
         Figure("HIL emulator speed (firmware in simavr + plant bridge)", speed, "emulated s / wall s",
