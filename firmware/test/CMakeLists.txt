@@ -2,7 +2,7 @@
 cmake_minimum_required(VERSION 3.16)
 project(jamrig_firmware_native CXX)
 
-set(CMAKE_CXX_STANDARD 14)
+set(CMAKE_CXX_STANDARD 17)  # googletest 1.17 (PlatformIO's) needs C++17; [env:native] builds with gnu++17
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 find_package(GTest REQUIRED)
 
@@ -18,6 +18,6 @@ set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS ${FW}/sources.txt
 add_library(jamrig_core STATIC ${CORE_SOURCES})
 target_compile_options(jamrig_core PRIVATE -Wall -Wextra -Wpedantic -Werror)
 
-add_executable(firmware_tests test_cycle.cpp test_link.cpp test_motion.cpp test_vacuum.cpp test_telemetry.cpp)
+add_executable(firmware_tests test_main.cpp test_cycle.cpp test_link.cpp test_motion.cpp test_vacuum.cpp test_telemetry.cpp)
 target_compile_options(firmware_tests PRIVATE -Wall -Wextra)
-target_link_libraries(firmware_tests jamrig_core GTest::gtest GTest::gtest_main)
+target_link_libraries(firmware_tests jamrig_core GTest::gtest)

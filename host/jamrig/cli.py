@@ -46,6 +46,9 @@ def _cmd_run(a: argparse.Namespace) -> int:
             print(f"jamrig run: {out} exists; use --resume {out} to continue it, or another --out", file=sys.stderr)
             return 2
         total = campaign.n_cycles
+        _print_expected(campaign, None, a.backend or "sim")
+    if a.resume:
+        _print_expected(None, rec, a.backend or str(rec.attrs.get("backend", "")))
     control = RunControl()
     bar = TerminalProgress(total, enabled=None if not a.quiet else False)
 
@@ -66,6 +69,27 @@ def _cmd_run(a: argparse.Namespace) -> int:
             bar.close()
     _print_summary(result)
     return 0 if result.ended in ("complete", "stopped") else 1
+
+
+def _print_expected(campaign: object, rec: object, backend: str) -> None:
+    """The rig time the (remaining) plan needs, before anything moves."""
+    from jamrig.campaign import PlannedCycle, make_plan, parse_campaign
+    from jamrig.campaign.duration import campaign_s, cycle_s, format_s
+
+    if rec is not None:
+        campaign = parse_campaign(str(rec.attrs["campaign_toml"]), require_plan=False)  # type: ignore[attr-defined]
+        done = rec.completed_plan_indices()  # type: ignore[attr-defined]
+        plan = [PlannedCycle(**p) for p in rec.plan if p["index"] not in done]  # type: ignore[attr-defined]
+    else:
+        plan, _ = make_plan(campaign)  # type: ignore[arg-type]
+    total_s = campaign_s(campaign, plan)  # type: ignore[arg-type]
+    per = [cycle_s(campaign, sp) for sp in sorted({pc.setpoint_kpa for pc in plan})]  # type: ignore[arg-type]
+    pace = {"sim": "; the simulated rig runs faster than real time",
+            "hil": "; the firmware in simavr runs at about real time when the machine is idle, slower under load",
+            "replay": "; a replay takes no rig time"}.get(backend, "")
+    if plan:
+        print(f"plan: {len(plan)} cycles, about {format_s(total_s)} of rig time "
+              f"({format_s(min(per))} to {format_s(max(per))} a cycle){pace}")
 
 
 def _print_summary(result: object) -> None:
@@ -97,13 +121,19 @@ def _print_summary(result: object) -> None:
 
 
 def _cmd_ports(a: argparse.Namespace) -> int:
-    from serial.tools import list_ports
+    from jamrig.boards import list_serial_ports
 
-    ports = list(list_ports.comports())
-    if not ports:
-        print("no serial ports found")
-    for p in ports:
-        print(f"{p.device}\t{p.description}\t{p.hwid}")
+    ports = list_serial_ports()
+    boards = [p for p in ports if p.board]
+    shown = ports if a.all else boards
+    for p in shown:
+        extra = f"  serial {p.serial_number}" if p.serial_number else ""
+        print(f"{p.device:<16} {p.board or '(not a USB board)':<34} USB {p.usb_id}{extra}")
+    if not boards:
+        print("no Arduino found on USB: plug the board in (a data cable, not a charge-only one)"
+              + ("" if a.all else f"; {len(ports)} other serial port(s): jamrig ports --all"))
+    elif len(boards) == 1:
+        print(f"one board: {boards[0].device} is used when --port is not given")
     return 0
 
 
@@ -112,7 +142,7 @@ def _cmd_status(a: argparse.Namespace) -> int:
     from jamrig.protocol import messages as m
 
     with Session.connect(a.backend, None, port=a.port, baudrate=a.baud) as s:
-        info, st, cfg = s.info, s.device.status(), s.config
+        info, st, cfg = s.info, s.rig.status(), s.config
         assert info is not None and cfg is not None
         print(f"device: {info.device_kind}, firmware {info.firmware_version}, protocol {info.protocol_version}, "
               f"schema 0x{info.schema_hash:08X}")
@@ -243,15 +273,22 @@ def _cmd_bench(a: argparse.Namespace) -> int:
 
 
 def _cmd_firmware(a: argparse.Namespace) -> int:
-    from jamrig import firmware_flash
+    from jamrig import firmware_flash as ff
 
-    if a.action == "build":
-        firmware_flash.build_firmware()
-        return 0
-    if not a.port:
-        print("jamrig firmware flash: give --port PORT (see `jamrig ports`)", file=sys.stderr)
-        return 2
-    firmware_flash.flash(a.port, Path(a.hex))
+    try:
+        if a.action == "build":
+            hex_path, size = ff.build_firmware(a.baud)
+            print(size)
+            print(f"firmware: {hex_path} for {a.baud} baud ({ff.hex_data_bytes(hex_path)} B of program)")
+            return 0
+        r = ff.flash_board(a.port, a.baud, Path(a.hex) if a.hex else None, bootloader_baud=a.bootloader_baud)
+    except ff.FlashError as exc:
+        print(f"jamrig firmware {a.action}: {exc}", file=sys.stderr)
+        return 1
+    from jamrig.protocol import messages as m
+
+    print(f"firmware: {r.port} runs jamrig firmware {r.firmware_version} ({r.device_kind}), schema "
+          f"0x{r.schema_hash:08X} (this host: 0x{m.SCHEMA_HASH:08X}) at {r.baudrate} baud")
     return 0
 
 
@@ -264,9 +301,10 @@ def build_parser() -> argparse.ArgumentParser:
     def backend_args(sp: argparse.ArgumentParser, resumable: bool = False) -> None:
         sp.add_argument("--backend", choices=list(BACKENDS), default=None if resumable else "sim",
                         help="sim: simulated rig over a pty; serial: a real device on --port; "
-                             "hil: the real firmware in simavr against the simulated rig's physics"
+                             "hil: the real firmware in simavr against the simulated rig's physics; "
+                             "replay: the complete cycles of the recording named by --port played back"
                              + (" (default sim; on --resume the recording's own)" if resumable else " (default sim)"))
-        sp.add_argument("--port", help="serial port (e.g. /dev/ttyACM0) or pyserial URL"
+        sp.add_argument("--port", help="serial port (e.g. /dev/ttyACM0) or pyserial URL; for replay the FILE.h5"
                         + (" (on --resume the recording's own)" if resumable else ""))
         sp.add_argument("--baud", type=int, default=None if resumable else 115200,
                         help="baud rate (default 115200" + ("; on --resume the recording's)" if resumable else ")"))
@@ -288,7 +326,9 @@ def build_parser() -> argparse.ArgumentParser:
     backend_args(s)
     s.set_defaults(func=_cmd_status)
 
-    sub.add_parser("ports", help="list serial ports").set_defaults(func=_cmd_ports)
+    po = sub.add_parser("ports", help="list the connected boards (Arduino, CH340 and FTDI by USB id)")
+    po.add_argument("--all", action="store_true", help="list every serial port, boards or not")
+    po.set_defaults(func=_cmd_ports)
 
     e = sub.add_parser("export", help="export a recording as CSV")
     e.add_argument("recording")
@@ -342,10 +382,15 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--only", nargs="*", help="benchmark groups to run (default: all)")
     b.set_defaults(func=_cmd_bench)
 
-    fw = sub.add_parser("firmware", help="build or flash the Uno firmware")
-    fw.add_argument("action", choices=["build", "flash"])
-    fw.add_argument("--port", help="serial port of the Uno")
-    fw.add_argument("--hex", default=str(Path(__file__).resolve().parents[2] / "firmware/build/uno/firmware.hex"))
+    fw = sub.add_parser("firmware", help="build the Uno firmware, or build, flash and verify it in one step")
+    fw.add_argument("action", choices=["build", "flash"], help="build: the hex and its size; flash: build, find the "
+                    "board, write it with avrdude, check the handshake")
+    fw.add_argument("--port", help="serial port of the Uno (default: the only board connected, see `jamrig ports`)")
+    fw.add_argument("--baud", type=int, default=115200, choices=[115200, 1000000],
+                    help="the line rate the firmware is built for and checked at (default 115200)")
+    fw.add_argument("--hex", default=None, help="flash this hex instead of building one")
+    fw.add_argument("--bootloader-baud", type=int, default=115200,
+                    help="the bootloader's rate: 115200 for an Uno's Optiboot, 57600 for old clones")
     fw.set_defaults(func=_cmd_firmware)
     return p
 

@@ -31,7 +31,7 @@ def test_status_talks_to_the_simulated_rig(capsys: pytest.CaptureFixture[str]) -
 @pytest.mark.parametrize(
     ("args", "rc", "needle"),
     [
-        (["run", "examples/smoke.toml", "--out", "{tmp}/x.h5", "--backend", "serial"], 1, "needs --port PORT"),
+        (["run", "examples/smoke.toml", "--out", "{tmp}/x.h5", "--backend", "serial"], 1, "no Arduino found on USB"),
         (["run", "{tmp}/missing.toml", "--out", "{tmp}/x.h5"], 2, "cannot read"),
         (["run", "{tmp}/bad.toml", "--out", "{tmp}/x.h5"], 2, "setpoints_kpa[0] = 99: out of range"),
         (["run", "examples/smoke.toml"], 2, "give CAMPAIGN.toml and --out"),

@@ -60,9 +60,12 @@ class Plant:
         self.rig = rig
         self.effects = effects if effects is not None else Effects()
         self.dt_s = dt_s
+        self.seed = seed
         self.rng = random.Random(seed)
         self.faults = PlantFaults()
         self.t_s = 0.0
+        self._t_us = 0  # the plant's clock in whole microseconds: schedules compare integers, never rounding
+        self._dt_us = round(dt_s * 1e6)
         self._mm_per_step = 1.0 / rig.steps_per_mm
         self.position_steps = round(rig.start_position_mm * rig.steps_per_mm)
         self._hard_stop_steps = math.floor(rig.hard_stop_mm * rig.steps_per_mm)
@@ -87,7 +90,7 @@ class Plant:
         self.grips: list[GripTruth] = []
         self._last_grip_vacuum: float | None = None
         self.hx711_rate_hz = 80.0
-        self._next_conv_s = 1.0 / self.hx711_rate_hz
+        self._next_conv_us = self._conv_period_us()
         self._conversion: int | None = None
         self.conversions = 0
 
@@ -114,15 +117,29 @@ class Plant:
         self._conversion = None
         return c
 
+    def _conv_period_us(self) -> int:
+        return round(1e6 / self.hx711_rate_hz)
+
+    def start_cycle(self, n: int) -> None:
+        """The n-th cycle begins: its random draws and the HX711's conversion phase restart from (seed, n), and
+        what the pause before it settles (venting, a released grip's decay) is settled, so a campaign's cycles do
+        not depend on how long the host took between them."""
+        self.rng = random.Random(f"{self.seed}:{n}")
+        if self._pkey is not None and not self._pkey[0] and self._pkey[1]:
+            self.vacuum_kpa = self._p_eq  # vented and not pumping: the pause between cycles let the bag vent fully
+        self._release_f = 0.0
+        self._next_conv_us = self._t_us + self._dt_us  # a conversion on its first tick: no idle reading carries over
+
     def set_hx711_rate(self, rate_hz: float) -> None:
         self.hx711_rate_hz = float(rate_hz)
-        self._next_conv_s = self.t_s + 1.0 / self.hx711_rate_hz
+        self._next_conv_us = self._t_us + self._conv_period_us()
 
     # -------------------------------------------------------------------------------------------
     def step(self, steps: int, pump_on: bool, valve_open: bool, vent_open: bool) -> None:
         """Advance one dt_s with `steps` step pulses (positive = down) and the given actuator states."""
         rig = self.rig
-        self.t_s += self.dt_s
+        self._t_us += self._dt_us
+        self.t_s = self._t_us * 1e-6
         if steps:
             pos = self.position_steps + steps
             if pos < self._hard_stop_steps:
@@ -191,8 +208,8 @@ class Plant:
         self.force_n = force + self._release_f
 
         # HX711
-        if self.t_s >= self._next_conv_s:
-            self._next_conv_s += 1.0 / self.hx711_rate_hz
+        if self._t_us >= self._next_conv_us:
+            self._next_conv_us += self._conv_period_us()
             if not self.faults.load_cell_dead:
                 noise = self.rng.gauss(0.0, rig.load_noise_n(self.hx711_rate_hz))
                 self._conversion = ph.hx711_counts(rig, self.force_n, ph.load_offset_n(rig, self.effects, self.t_s),
