@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 BUILD := build
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: setup demo test lint generate check-generated pytest fuzz bench soak clean
+.PHONY: setup demo test lint generate check-generated pytest fuzz bench soak docs clean
 
 setup:
 	@.ci/setup
@@ -42,6 +42,17 @@ bench: setup
 # Whole smoke campaigns through a man in the middle that corrupts, drops and duplicates bytes (tests/robustness).
 soak: setup
 	$(PY) tests/robustness/probe.py --runs 20 --jobs 2 --out $(BUILD)/soak.json
+
+# The API reference of what scripts use (pdoc), into build/docs/index.html.
+DOC_MODULES := jamrig.campaign.session jamrig.campaign.runner jamrig.campaign.config jamrig.campaign.plan \
+  jamrig.campaign.duration jamrig.rigs.base jamrig.rigs.protocol jamrig.rigs.replay jamrig.backends jamrig.boards \
+  jamrig.device jamrig.samples jamrig.recording.reader jamrig.recording.writer jamrig.recording.model \
+  jamrig.protocol.contract jamrig.protocol.messages jamrig_analysis.io jamrig_analysis.peaks \
+  jamrig_analysis.stats jamrig_analysis.quality jamrig_analysis.summary jamrig_analysis.figures \
+  jamrig_analysis.reconcile
+docs: setup
+	@$(VENV)/bin/pdoc -o $(BUILD)/docs $(DOC_MODULES) 2> >(grep -v "Suppressed execution" >&2)
+	@echo "docs: $(BUILD)/docs/index.html"
 
 clean:
 	rm -rf $(BUILD) firmware/build

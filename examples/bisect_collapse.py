@@ -51,6 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lo", type=float, default=30.0, help="vacuum (kPa) where the grip holds")
     ap.add_argument("--hi", type=float, default=85.0, help="vacuum (kPa) where it has collapsed")
     ap.add_argument("--tol", type=float, default=2.0)
+    ap.add_argument("--append", action="store_true", help="add to --out when it exists (its cycles are kept)")
     a = ap.parse_args(argv)
     campaign = load_campaign(HERE / "smoke.toml")
     effects = None
@@ -60,11 +61,9 @@ def main(argv: list[str] | None = None) -> int:
 
         effects = Effects(membrane_stretch=MembraneStretch(onset_kpa=45.0, decay_kpa=5.0))
     out = Path(a.out)
-    out.unlink(missing_ok=True)
     with Session.connect(a.backend, campaign, port=a.port, effects=effects) as s:
-        s.open_recording(out)
+        s.open_recording(out, resume=a.append)  # leaving the session ends the file with its reason
         collapse_kpa, seen = bisect_collapse(s, a.lo, a.hi, tol_kpa=a.tol)
-        s.writer.finish("complete")  # type: ignore[union-attr]
     for vac, f in seen:
         print(f"{vac:6.2f} kPa -> {f:7.3f} N")
     print(f"holding force collapses at {collapse_kpa:.1f} kPa vacuum (recorded in {out})")

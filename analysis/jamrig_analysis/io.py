@@ -380,7 +380,20 @@ def load(path: str | Path) -> CampaignData:
         raise _fail(p, "empty file")
     if h5py.is_hdf5(p):
         return load_hdf5(p)
+    if p.suffix.lower() == ".toml" or _looks_like_a_campaign(p):
+        raise InputError(f"{p}: a campaign file, not data: run it first (jamrig run {p} --out FILE.h5), then "
+                         "analyze the recording")
     return load_csv(p)
+
+
+def _looks_like_a_campaign(p: Path) -> bool:
+    """A TOML campaign under another name: a [section] header or a `name =` line before any CSV header."""
+    try:
+        head = p.read_bytes()[:4096].decode("utf-8", errors="replace")
+    except OSError:
+        return False
+    lines = [ln.strip() for ln in head.splitlines() if ln.strip() and not ln.strip().startswith("#")]
+    return bool(lines) and (lines[0].startswith("[") or lines[0].replace(" ", "").startswith("name="))
 
 
 def from_frames(source: str, traces: pd.DataFrame | None = None, summary: pd.DataFrame | None = None) -> CampaignData:
@@ -415,3 +428,21 @@ def from_frames(source: str, traces: pd.DataFrame | None = None, summary: pd.Dat
     return CampaignData(
         source=source, kind="summary", cycles=cycles.sort_values(["setpoint_kpa", "repeat"]).reset_index(drop=True)
     )
+
+
+# Decimals a CSV column is written with, by its unit suffix: the instrument's resolution (1 us, one step at
+# 400 steps/mm, 1 Pa, one load-cell count at 20,000 counts/N), so values read as measured (0.014, not
+# 0.013999999999999999).
+CSV_DECIMALS = {"_s": 6, "_mm": 4, "_kpa": 3, "_n": 5}
+CSV_DEFAULT_DECIMALS = 6
+
+
+def write_csv(df: pd.DataFrame, path: str | Path) -> None:
+    """Writes a frame as CSV with each float column at its unit's precision."""
+    decimals = {}
+    for col in df.columns:
+        if pd.api.types.is_float_dtype(df[col]):
+            decimals[col] = next((d for suffix, d in CSV_DECIMALS.items() if str(col).endswith(suffix)),
+                                 CSV_DEFAULT_DECIMALS)
+    df.round(decimals).to_csv(path, index=False)
+

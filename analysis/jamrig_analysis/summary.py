@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 
 from jamrig_analysis.figures import holding_force_figure, trace_figure
-from jamrig_analysis.io import CampaignData, load
+from jamrig_analysis.io import CampaignData, load, write_csv
 from jamrig_analysis.stats import LinearFit, linear_fit, pooled_repeat_std_n, setpoint_table
 
 TYPICAL_TRACE_KPA = 40.0
@@ -51,9 +51,9 @@ def analyze(recording_path: str | Path, out_dir: str | Path) -> AnalysisResult:
     rstd = pooled_repeat_std_n(cycles)
     paths: dict[str, Path] = {}
     paths["cycles"] = out / "cycles.csv"
-    cycles.to_csv(paths["cycles"], index=False)
+    write_csv(cycles, paths["cycles"])
     paths["setpoints"] = out / "setpoints.csv"
-    table.to_csv(paths["setpoints"], index=False)
+    write_csv(table, paths["setpoints"])
     paths["fit"] = out / "fit.json"
     fit_doc = {
         "source": data.source,

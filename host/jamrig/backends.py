@@ -4,12 +4,12 @@ opened as a `jamrig.rigs.Rig` for a Session."""
 from __future__ import annotations
 
 from dataclasses import asdict
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from jamrig.campaign.config import Campaign
-from jamrig.link.faults import FaultSpec
-from jamrig.rigs.base import Rig
-from jamrig.rigs.protocol import ProtocolRig
+if TYPE_CHECKING:  # the CLI reads BACKENDS before parsing its arguments: nothing heavy at import
+    from jamrig.campaign.config import Campaign
+    from jamrig.link.faults import FaultSpec
+    from jamrig.rigs.base import Rig
 
 BACKENDS = ("sim", "serial", "hil", "replay")
 
@@ -22,6 +22,8 @@ def open_backend(name: str, campaign: Campaign | None = None, *, port: str | Non
                  baudrate: int = 115200, effects: Any = None, seed: int = 0, realtime: bool = False,
                  link_faults: FaultSpec | None = None) -> Rig:
     """The rig `name` names: `port` is the serial port for serial and the recording for replay."""
+    from jamrig.rigs.protocol import ProtocolRig
+
     if name == "sim":
         from jamrig.campaign.config import Rig as RigSetup
         from jamrig.sim import Effects, RigParams, SimDevice

@@ -160,7 +160,7 @@ def _cmd_status(a: argparse.Namespace) -> int:
 def _cmd_export(a: argparse.Namespace) -> int:
     """The cycles analysis uses (the same verdicts: an excluded cycle is left out and named), or --all."""
     from jamrig.recording import read_recording
-    from jamrig_analysis.io import InputError, load_hdf5
+    from jamrig_analysis.io import InputError, load_hdf5, write_csv
 
     if not a.csv and not a.summary:
         print("jamrig export: give --csv OUT.csv and/or --summary OUT.csv", file=sys.stderr)
@@ -182,11 +182,11 @@ def _cmd_export(a: argparse.Namespace) -> int:
 
     if a.csv:
         Path(a.csv).parent.mkdir(parents=True, exist_ok=True)
-        only_kept(rec.trace_frame()).to_csv(a.csv, index=False)
+        write_csv(only_kept(rec.trace_frame()), a.csv)
         print(f"wrote {a.csv}")
     if a.summary:
         Path(a.summary).parent.mkdir(parents=True, exist_ok=True)
-        only_kept(rec.summary_frame()).to_csv(a.summary, index=False)
+        write_csv(only_kept(rec.summary_frame()), a.summary)
         print(f"wrote {a.summary}")
     return 0
 
@@ -331,7 +331,7 @@ def build_parser() -> argparse.ArgumentParser:
     po.set_defaults(func=_cmd_ports)
 
     e = sub.add_parser("export", help="export a recording as CSV")
-    e.add_argument("recording")
+    e.add_argument("recording", help="the recording to export (FILE.h5)")
     e.add_argument("--csv", help="long trace CSV: setpoint_kpa,repeat,t_s,position_mm,pressure_kpa,force_n,phase")
     e.add_argument("--summary", help="summary CSV: setpoint_kpa,repeat,peak_force_n")
     e.add_argument("--all", action="store_true",
@@ -339,7 +339,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.set_defaults(func=_cmd_export)
 
     an = sub.add_parser("analyze", help="peak forces, per-setpoint statistics, fit and figures")
-    an.add_argument("recording")
+    an.add_argument("recording", help="a recording (.h5), a long trace CSV or a summary CSV")
     an.add_argument("--out", required=True, help="output folder")
     an.set_defaults(func=_cmd_analyze)
 
@@ -360,7 +360,7 @@ def build_parser() -> argparse.ArgumentParser:
     rb.set_defaults(func=_cmd_reconcile_bench)
 
     d = sub.add_parser("demo", help="smoke campaign on the simulated rig, analysed, with its report")
-    d.add_argument("--out", default="build/demo")
+    d.add_argument("--out", default="build/demo", help="folder for the recording, CSVs and report (default build/demo)")
     d.set_defaults(func=_cmd_demo)
 
     dm = sub.add_parser("dem", help="run the campaign's DEM model on LIGGGHTS into a recording")
@@ -378,7 +378,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.set_defaults(func=_cmd_gui, passthrough=True)
 
     b = sub.add_parser("bench", help="run the benchmarks into OUT/bench.json and OUT/bench.md")
-    b.add_argument("--out", default="build")
+    b.add_argument("--out", default="build", help="folder for bench.json and bench.md (default build)")
     b.add_argument("--only", nargs="*", help="benchmark groups to run (default: all)")
     b.set_defaults(func=_cmd_bench)
 
@@ -395,13 +395,37 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
+def _suggest_command(parser: argparse.ArgumentParser, argv: list[str]) -> str | None:
+    """`did you mean` for a mistyped command (jamrig analyse → analyze)."""
+    import difflib
+
+    if not argv or argv[0].startswith("-"):
+        return None
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    if argv[0] in sub.choices:
+        return None
+    close = difflib.get_close_matches(argv[0], list(sub.choices), n=1, cutoff=0.6)
+    hint = f"; did you mean `jamrig {close[0]}`?" if close else f"; the commands are {', '.join(sub.choices)}"
+    return f"jamrig: unknown command {argv[0]!r}{hint}"
+
+
+def _known_errors() -> tuple[type[BaseException], ...]:
+    """What a command reports as one line (imported only once a command failed: `--help` stays light)."""
     from jamrig.backends import BackendError
     from jamrig.campaign import CampaignError
     from jamrig.link import LinkError
     from jamrig.recording import RecordingError
 
-    args, rest = build_parser().parse_known_args(argv)
+    return (BackendError, CampaignError, RecordingError, LinkError, FileExistsError, ValueError, OSError)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    typo = _suggest_command(parser, sys.argv[1:] if argv is None else argv)
+    if typo:
+        print(typo, file=sys.stderr)
+        return 2
+    args, rest = parser.parse_known_args(argv)
     try:
         if getattr(args, "passthrough", False):
             return int(args.func(args, rest))
@@ -411,6 +435,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"jamrig {args.command}: interrupted", file=sys.stderr)
         return 130
-    except (BackendError, CampaignError, RecordingError, LinkError, FileExistsError, ValueError, OSError) as exc:
+    except Exception as exc:
+        if not isinstance(exc, _known_errors()):
+            raise
         print(f"jamrig {args.command}: {exc}", file=sys.stderr)
         return 1

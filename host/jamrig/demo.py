@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 from jamrig.campaign import load_campaign
 from jamrig.campaign.runner import run_campaign
 from jamrig.recording import Recording, read_recording
+from jamrig_analysis.io import write_csv
 
 if TYPE_CHECKING:
     from jamrig_analysis.summary import AnalysisResult
@@ -37,8 +38,8 @@ def demo(out_dir: Path, campaign_path: Path = SMOKE) -> int:
     print(f"demo: recorded {len(rec.complete())} cycles, {sum(c.n_samples for c in rec.cycles)} samples in "
           f"{wall_s:.1f} s ({virtual_s:.0f} s of rig time, {virtual_s / wall_s:.0f}x real time); ended: {result.ended}")
     trace_csv, summary_csv = out_dir / "smoke-traces.csv", out_dir / "smoke-summary.csv"
-    rec.trace_frame().to_csv(trace_csv, index=False)
-    rec.summary_frame().to_csv(summary_csv, index=False)
+    write_csv(rec.trace_frame(), trace_csv)
+    write_csv(rec.summary_frame(), summary_csv)
     analysis = analyze(rec_path, out_dir / "analysis")
     report = out_dir / "report.md"
     write_report(report, rec, analysis, wall_s, virtual_s)

@@ -36,7 +36,7 @@ def test_status_talks_to_the_simulated_rig(capsys: pytest.CaptureFixture[str]) -
         (["run", "{tmp}/bad.toml", "--out", "{tmp}/x.h5"], 2, "setpoints_kpa[0] = 99: out of range"),
         (["run", "examples/smoke.toml"], 2, "give CAMPAIGN.toml and --out"),
         (["export", "{tmp}/missing.h5", "--csv", "{tmp}/a.csv"], 1, "no such file"),
-        (["analyze", "{tmp}/bad.toml", "--out", "{tmp}/a"], 1, "wrong columns"),
+        (["analyze", "{tmp}/bad.toml", "--out", "{tmp}/a"], 1, "a campaign file, not data"),
         (["run", "--resume", "{tmp}/bad.toml"], 1, "not an HDF5 file"),
     ],
 )
@@ -78,3 +78,37 @@ def test_reconcile_bench_command_writes_its_scores(tmp_path: Path, capsys: pytes
     assert "4 blind trials" in capsys.readouterr().out
     doc = json.loads((tmp_path / "bench.json").read_text())
     assert doc["summary"]["trials"] == 4 and (tmp_path / "confusion.png").exists()
+
+
+def test_every_option_of_every_command_says_what_it_is() -> None:
+    import argparse
+
+    from jamrig.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    missing = [f"{name} {act.dest}" for name, sp in sub.choices.items() for act in sp._actions
+               if not isinstance(act, argparse._HelpAction) and not act.help]
+    assert missing == []
+
+
+def test_a_mistyped_command_gets_a_suggestion_and_a_campaign_is_not_data(tmp_path) -> None:
+    import subprocess
+    import sys
+
+    typo = subprocess.run([sys.executable, "-m", "jamrig", "analyse", "x.h5"], capture_output=True, text=True)
+    assert typo.returncode == 2 and "did you mean `jamrig analyze`" in typo.stderr
+    toml = subprocess.run([sys.executable, "-m", "jamrig", "analyze", "examples/smoke.toml", "--out", str(tmp_path)],
+                          capture_output=True, text=True, cwd=Path(__file__).resolve().parents[2])
+    assert toml.returncode == 1 and "a campaign file, not data" in toml.stderr and "jamrig run" in toml.stderr
+    assert "Traceback" not in toml.stderr
+
+
+def test_exported_values_are_written_at_the_instruments_resolution(tmp_path) -> None:
+    import pandas as pd
+
+    from jamrig_analysis.io import write_csv
+
+    df = pd.DataFrame({"t_s": [0.1 + 0.2], "position_mm": [0.013999999999999999], "force_n": [1 / 3],
+                       "pressure_kpa": [40.00049], "repeat": [1]})
+    write_csv(df, tmp_path / "x.csv")
+    assert (tmp_path / "x.csv").read_text().splitlines()[1] == "0.3,0.014,0.33333,40.0,1"

@@ -105,7 +105,8 @@ def test_export_csv_round_trip(tmp_path: Path) -> None:
     assert len(df) == 3 * 50  # the faulted cycle is not exported
     for i in (1, 2, 3):
         part = df[df["repeat"] == i]
-        np.testing.assert_allclose(part["force_n"], cycle(i).traces["force_n"], rtol=1e-12)
+        # written to 5 decimals: one load-cell count at 20,000 counts/N
+        np.testing.assert_allclose(part["force_n"], cycle(i).traces["force_n"], rtol=0, atol=0.5e-5)
         np.testing.assert_array_equal(part["phase"], cycle(i).traces["phase"])
     assert (tmp_path / "s.csv").read_text().splitlines()[0] == "setpoint_kpa,repeat,peak_force_n"
     s = pd.read_csv(tmp_path / "s.csv")

@@ -203,6 +203,7 @@ def test_scripted_bisect_example_finds_the_collapse(tmp_path: Path) -> None:
     assert 40.0 < collapse_kpa < 70.0  # membrane stretch with onset 45 kPa
     rec = read_recording(out)
     assert len(rec.complete()) == len(rec.cycles) >= 6
+    assert rec.ended == "complete" and len(rec.plan) == len(rec.cycles)  # the script's file ends like the CLI's
 
 
 def test_campaign_checked_against_the_device_limits_before_anything_moves(tmp_path: Path) -> None:

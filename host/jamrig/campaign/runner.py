@@ -53,7 +53,7 @@ class RunResult:
     sim_truth: Any = None  # the simulated rig's true values per cycle (sim backend only)
 
 
-def _recover_journal(writer: RecordingWriter, calib: Calib, done: set[int]) -> CycleData | None:
+def recover_journal(writer: RecordingWriter, calib: Calib, done: set[int]) -> CycleData | None:
     """A journal left by a killed run becomes an `interrupted` cycle (never merged with the repeat).
 
     A journal of a cycle that is already in the file (killed between commit and journal removal)
@@ -167,7 +167,7 @@ def run_campaign(
             writer = RecordingWriter(out)
             writer.continue_run()
             session.writer = writer
-            recovered = _recover_journal(writer, session.calib, done_indices)
+            recovered = recover_journal(writer, session.calib, done_indices)
             if recovered is not None:
                 writer.add_cycle(recovered, run_events=[{"kind": "journal_recovered", "time": now_iso(),
                                                          "plan_index": recovered.plan_index}])

@@ -113,6 +113,8 @@ class Session:
         self.on_phase: Any = None
         self.on_rows: Any = None
         self._cycle_counter = 0
+        self._scripted = False  # a recording without a plan: the plan recorded is what ran
+        self._ran: list[dict] = []
 
     @classmethod
     def connect(cls, backend: str = "sim", campaign: Campaign | str | Path | None = None, *, port: str | None = None,
@@ -142,10 +144,13 @@ class Session:
         return s
 
     def handshake(self) -> DeviceInfo:
+        """Connects to the rig: its identity and limits (`info`)."""
         self.info = self.rig.connect()
         return self.info
 
     def configure(self, sample_rate_hz: int | None = None) -> m.DeviceConfig:
+        """Puts the campaign's device configuration in force (another sample rate if given); returns what the
+        device holds."""
         assert self.info is not None
         cfg = device_config(self.campaign, sample_rate_hz)
         if cfg.sample_rate_hz > self.info.max_sample_rate_hz:
@@ -161,15 +166,57 @@ class Session:
 
     # ------------------------------------------------------------------ recording
 
-    def open_recording(self, path: str | Path, plan: list[PlannedCycle] | None = None, order_seed: int = -1) -> None:
-        """Creates the recording file; every later cycle is added to it."""
+    def open_recording(self, path: str | Path, plan: list[PlannedCycle] | None = None, order_seed: int = -1, *,
+                       resume: bool = False) -> None:
+        """Creates the recording file; every later cycle is added to it, and leaving the session ends it with a
+        reason (`ended`). Without a `plan` (a script), the plan recorded is the cycles the script ran.
+
+        resume=True continues an existing file (created if missing): on the device it was made on, its cycle
+        numbering carried on, a journal left by a killed run recovered as an interrupted cycle.
+        """
         assert self.info is not None and self.config is not None
-        writer = RecordingWriter(path)
+        p = Path(path)
+        self._scripted = plan is None
+        if p.exists() and resume:
+            self.writer = self._continue_recording(p)
+            return
+        if p.exists():
+            raise FileExistsError(f"{p} exists: open_recording({str(p)!r}, resume=True) adds this session's cycles "
+                                  "to it; or choose another path")
+        writer = RecordingWriter(p)
         writer.create(self.run_meta(plan or [], order_seed), self.rig.link_counters())
         writer.log([{"kind": "start", "time": now_iso(), "backend": self.rig.name}])
         self.writer = writer
 
+    def _continue_recording(self, path: Path) -> RecordingWriter:
+        from jamrig.campaign.runner import check_same_device, recover_journal
+        from jamrig.recording import read_recording
+
+        assert self.info is not None
+        rec = read_recording(path, traces=False)
+        check_same_device(rec, self.info, switch_backend=False)
+        writer = RecordingWriter(path)
+        writer.continue_run()
+        done = rec.completed_plan_indices()
+        recovered = recover_journal(writer, self.calib, done)
+        if recovered is not None:
+            writer.add_cycle(recovered, run_events=[{"kind": "journal_recovered", "time": now_iso(),
+                                                     "plan_index": recovered.plan_index}])
+        self._ran = [dict(p) for p in rec.plan]
+        self._cycle_counter = max([int(p["index"]) for p in rec.plan] + [c.plan_index for c in rec.cycles] + [0])
+        writer.finish("running", run_events=[{"kind": "resume", "time": now_iso(), "completed": len(done)}])
+        return writer
+
+    def finish(self, ended: str = "complete") -> None:
+        """Ends the recording with `ended` (complete, stopped, aborted, interrupted: <reason>); once."""
+        w = self.writer
+        if w is None or w.ended is not None:
+            return
+        plan = json.dumps(self._ran) if self._scripted else None
+        w.finish(ended, self.rig.link_counters(), [{"kind": "end", "time": now_iso(), "ended": ended}], plan=plan)
+
     def run_meta(self, plan: list[PlannedCycle], order_seed: int) -> RunMeta:
+        """The recording's root attributes for this device, campaign and plan."""
         assert self.info is not None and self.config is not None
         return RunMeta(
             created=now_iso(), host_version=__version__, firmware_version=self.info.firmware_version,
@@ -193,6 +240,8 @@ class Session:
             raise ValueError(f"setpoint {setpoint_kpa:g} kPa above the device maximum {self.info.max_vacuum_kpa:g} kPa")
         self._cycle_counter += 1
         index = plan_index if plan_index is not None else self._cycle_counter
+        if self._scripted and all(p["index"] != index for p in self._ran):
+            self._ran.append({"index": index, "setpoint_kpa": float(setpoint_kpa), "repeat": int(repeat)})
         params = cycle_params(self.campaign, setpoint_kpa, index, options or CycleOptions())
         started = now_iso()
         if self.writer is not None:
@@ -252,12 +301,20 @@ class Session:
 
     # ------------------------------------------------------------------ shutdown
 
-    def close(self) -> None:
-        """Leaves the rig in the safe state and releases it."""
-        self.rig.close()
+    def close(self, ended: str = "complete") -> None:
+        """Ends an open recording (unless the runner did) with `ended`, leaves the rig safe and releases it."""
+        try:
+            self.finish(ended)
+        finally:
+            self.rig.close()
 
     def __enter__(self) -> Session:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: object) -> None:
+        if exc_type is None:
+            self.close()
+        elif issubclass(exc_type, KeyboardInterrupt):
+            self.close("aborted")
+        else:
+            self.close(f"interrupted: {exc_type.__name__}: {exc}")

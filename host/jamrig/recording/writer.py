@@ -59,6 +59,7 @@ class RecordingWriter:
         self._journal: object | None = None
         self._earlier_runs: list[dict[str, float]] = []  # /link counters of the runs before this one
         self.written = WriteCounts()
+        self.ended: str | None = None  # how this writer ended the run (finish), None while it runs
 
     def continue_run(self) -> None:
         """Appending to an existing file (resume): this run's link counters add to those of the earlier runs."""
@@ -86,7 +87,7 @@ class RecordingWriter:
 
     def create(self, meta: RunMeta, link_stats: dict[str, float] | None = None) -> None:
         if self.path.exists():
-            raise FileExistsError(f"{self.path} exists; use --resume to continue it or choose another --out")
+            raise FileExistsError(f"{self.path} exists: continue it (jamrig run --resume) or choose another file")
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd = create_exclusive(self.tmp)
         try:
@@ -183,9 +184,14 @@ class RecordingWriter:
         return name
 
     def finish(self, ended: str, link_stats: dict[str, float] | None = None,
-               run_events: list[dict] | None = None) -> None:
+               run_events: list[dict] | None = None, plan: str | None = None) -> None:
+        """Sets `ended` (and `plan` when given); any end but `running` is this writer's last word."""
+        if ended != "running":
+            self.ended = ended
         with self._update() as f:
             f.attrs["ended"] = ended
+            if plan is not None:
+                f.attrs["plan"] = plan
             if link_stats is not None:
                 self._set_link(f, link_stats)
             if run_events:

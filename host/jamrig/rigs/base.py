@@ -70,7 +70,9 @@ class Rig(Protocol):
         """Runs one cycle to its end; raises CycleInterrupted (with `raw`) after leaving the rig safe."""
         ...
 
-    def status(self) -> m.Status: ...
+    def status(self) -> m.Status:
+        """The device's state, phase, fault, flags and readings now."""
+        ...
 
     def safe_state(self) -> None:
         """Motor stopped, vacuum valve closed, vent open."""
