@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -38,9 +39,16 @@ def typical_cycle(cycles: pd.DataFrame, target_kpa: float = TYPICAL_TRACE_KPA) -
     return sp, int(row["repeat"])
 
 
-def analyze(recording_path: str | Path, out_dir: str | Path) -> AnalysisResult:
-    """Analyse one recording (HDF5, trace CSV or summary CSV) and write tables, fit and figures."""
+ANALYZE_STEPS = ("reading", "statistics and fit", "figures")
+
+
+def analyze(recording_path: str | Path, out_dir: str | Path,
+            on_step: Callable[[str], None] = lambda step: None) -> AnalysisResult:
+    """Analyse one recording (HDF5, trace CSV or summary CSV) and write tables, fit and figures.
+    `on_step` hears each of ANALYZE_STEPS as it starts."""
+    on_step(ANALYZE_STEPS[0])
     data = load(recording_path)
+    on_step(ANALYZE_STEPS[1])
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     cycles = data.cycles.sort_values(["setpoint_kpa", "repeat"]).reset_index(drop=True)
@@ -66,6 +74,7 @@ def analyze(recording_path: str | Path, out_dir: str | Path) -> AnalysisResult:
         "flagged_cycles": data.flagged.to_dict(orient="records"),
     }
     paths["fit"].write_text(json.dumps(fit_doc, indent=2) + "\n")
+    on_step(ANALYZE_STEPS[2])
     name = Path(recording_path).name
     paths["holding_force"] = holding_force_figure(
         cycles, table, fit, out / "holding_force.png", title=f"holding force vs vacuum: {name}"

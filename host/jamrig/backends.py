@@ -3,6 +3,7 @@ opened as a `jamrig.rigs.Rig` for a Session."""
 
 from __future__ import annotations
 
+import sys
 from dataclasses import asdict
 from typing import TYPE_CHECKING, Any
 
@@ -39,9 +40,16 @@ def open_backend(name: str, campaign: Campaign | None = None, *, port: str | Non
         from jamrig.sim import Effects, RigParams
 
         rig = campaign.rig if campaign is not None else RigSetup()
-        hil = HilDevice(RigParams(**asdict(rig)), effects if effects is not None else Effects(), seed=seed)
+        from jamrig.hil.build import ensure_built
+
         try:
-            url = hil.start()  # builds the firmware (make firmware) and the harness when stale
+            built = ensure_built(say=lambda what: print(what, file=sys.stderr, flush=True))
+        except BuildError as exc:
+            raise BackendError(f"--backend hil: {exc}") from exc
+        hil = HilDevice(RigParams(**asdict(rig)), effects if effects is not None else Effects(), seed=seed,
+                        built=built)
+        try:
+            url = hil.start()
         except (BuildError, HilError) as exc:
             hil.stop()
             raise BackendError(f"--backend hil: {exc}") from exc

@@ -192,9 +192,14 @@ def _cmd_export(a: argparse.Namespace) -> int:
 
 
 def _cmd_analyze(a: argparse.Namespace) -> int:
-    from jamrig_analysis.summary import analyze
+    from jamrig.progress import StepProgress
+    from jamrig_analysis.summary import ANALYZE_STEPS, analyze
 
-    result = analyze(Path(a.recording), Path(a.out))
+    bar = StepProgress("analyze", len(ANALYZE_STEPS))
+    try:
+        result = analyze(Path(a.recording), Path(a.out), on_step=bar)
+    finally:
+        bar.close()
     for note in result.data.quality_notes("recording"):
         print(note)
     print(result.setpoints.to_string(index=False))
@@ -206,9 +211,14 @@ def _cmd_analyze(a: argparse.Namespace) -> int:
 
 
 def _cmd_reconcile(a: argparse.Namespace) -> int:
-    from jamrig_analysis.reconcile import reconcile, verdict_lines
+    from jamrig.progress import StepProgress
+    from jamrig_analysis.reconcile import RECONCILE_STEPS, reconcile, verdict_lines
 
-    report = reconcile(Path(a.sim), Path(a.real), Path(a.out))
+    bar = StepProgress("reconcile", len(RECONCILE_STEPS))
+    try:
+        report = reconcile(Path(a.sim), Path(a.real), Path(a.out), on_step=bar)
+    finally:
+        bar.close()
     for line in verdict_lines(report):
         print(line)
     return 0

@@ -1,4 +1,4 @@
-"""Terminal progress bar for campaigns (tqdm): setpoint, repeat, phase, elapsed/ETA, last peak."""
+"""Terminal progress (tqdm): campaigns (setpoint, repeat, phase, elapsed/ETA, last peak) and commands made of steps."""
 
 from __future__ import annotations
 
@@ -30,3 +30,27 @@ class TerminalProgress:
 
     def close(self) -> None:
         self.bar.close()
+
+
+class StepProgress:
+    """A command's named steps as a line on stderr (`analyze: figures (2/3 done) [00:01<00:00]`); quiet when stderr
+    is not a terminal unless forced. Call it with each step's name as the step starts."""
+
+    def __init__(self, command: str, steps: int, enabled: bool | None = None) -> None:
+        self.command = command
+        self.bar = tqdm(total=steps, dynamic_ncols=True, file=sys.stderr, desc=command, leave=False,
+                        disable=not (sys.stderr.isatty() if enabled is None else enabled),
+                        bar_format="{desc} ({n_fmt}/{total_fmt} done) [{elapsed}<{remaining}]")
+        self._started = False
+
+    def __call__(self, step: str) -> None:
+        if self._started:
+            self.bar.update(1)
+        self._started = True
+        self.bar.set_description_str(f"{self.command}: {step}")
+
+    def close(self) -> None:
+        if self._started:
+            self.bar.update(1)
+        self.bar.close()
+

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 from jamrig_analysis.io import CampaignData, load
@@ -10,20 +11,37 @@ from jamrig_analysis.reconcile.diagnose import diagnose
 from jamrig_analysis.reconcile.locate import locate
 from jamrig_analysis.reconcile.report import Report, write_report
 
-__all__ = ["Report", "reconcile", "reconcile_data", "verdict_lines"]
+__all__ = ["RECONCILE_STEPS", "Report", "reconcile", "reconcile_data", "verdict_lines"]
 
 
-def reconcile_data(sim: CampaignData, real: CampaignData, out_dir: str | Path) -> Report:
+RECONCILE_STEPS = ("reading the simulation", "reading the recording", "locating the disagreement",
+                   "fitting the candidate effects", "writing the report")
+
+
+def _quiet(step: str) -> None:
+    """No progress wanted."""
+
+
+def reconcile_data(sim: CampaignData, real: CampaignData, out_dir: str | Path,
+                   on_step: Callable[[str], None] = _quiet) -> Report:
     """Reconcile already-loaded campaigns and write the report files."""
+    on_step(RECONCILE_STEPS[2])
     al = align(sim, real)
     signals = locate(al)
+    on_step(RECONCILE_STEPS[3])
     dg = diagnose(al, signals)
+    on_step(RECONCILE_STEPS[4])
     return write_report(al, signals, dg, Path(out_dir))
 
 
-def reconcile(sim_path: str | Path, real_path: str | Path, out_dir: str | Path) -> Report:
-    """Load SIM and REAL (HDF5, trace CSV or summary CSV), reconcile them and write DIR/report.*."""
-    return reconcile_data(load(sim_path), load(real_path), out_dir)
+def reconcile(sim_path: str | Path, real_path: str | Path, out_dir: str | Path,
+              on_step: Callable[[str], None] = _quiet) -> Report:
+    """Load SIM and REAL (HDF5, trace CSV or summary CSV), reconcile them and write DIR/report.*.
+    `on_step` hears each of RECONCILE_STEPS as it starts."""
+    on_step(RECONCILE_STEPS[0])
+    sim = load(sim_path)
+    on_step(RECONCILE_STEPS[1])
+    return reconcile_data(sim, load(real_path), out_dir, on_step)
 
 
 def verdict_lines(report: Report) -> list[str]:

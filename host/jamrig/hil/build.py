@@ -5,6 +5,7 @@ from __future__ import annotations
 import fcntl
 import os
 import subprocess
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,10 +35,15 @@ def _run(cmd: list[str], what: str) -> None:
         raise BuildError(f"{what} failed ({' '.join(cmd)}):\n{r.stdout[-4000:]}{r.stderr[-4000:]}")
 
 
-def build_harness() -> Path:
+def _quiet(what: str) -> None:
+    """No build messages wanted."""
+
+
+def build_harness(say: Callable[[str], None] = _quiet) -> Path:
     """Compiles harness.c into build/hil/harness when the binary is missing or older than the source."""
     if HARNESS_BIN.exists() and HARNESS_BIN.stat().st_mtime >= HARNESS_SRC.stat().st_mtime:
         return HARNESS_BIN
+    say("hil: compiling the simavr harness (a few seconds) ...")
     if not Path(SIMAVR_INCLUDE, "sim_avr.h").exists():
         raise BuildError("simavr headers missing: apt-get install simavr libsimavr-dev (see .ci/apt-packages.txt)")
     tmp = HARNESS_BIN.with_name(f".harness.{os.getpid()}")
@@ -46,27 +52,31 @@ def build_harness() -> Path:
     return HARNESS_BIN
 
 
-def build_firmware() -> Path:
+def build_firmware(say: Callable[[str], None] = _quiet) -> Path:
     """`make firmware` (make decides what is stale); the ELF can be given instead with JAMRIG_HIL_ELF."""
     given = os.environ.get("JAMRIG_HIL_ELF")
     if given:
         if not Path(given).is_file():
             raise BuildError(f"JAMRIG_HIL_ELF={given}: no such file")
         return Path(given)
+    dry = subprocess.run(["make", "-n", "--no-print-directory", "firmware"], cwd=REPO, capture_output=True, text=True)
+    stale = "avr-g++" in dry.stdout  # something to compile or link
+    if stale:
+        say("hil: building the firmware (make firmware, about a minute the first time) ...")
     _run(["make", "--no-print-directory", "firmware"], "make firmware")
     if not FIRMWARE_ELF.is_file():
         raise BuildError(f"make firmware did not produce {FIRMWARE_ELF}")
     return FIRMWARE_ELF
 
 
-def ensure_built() -> Built:
+def ensure_built(say: Callable[[str], None] = _quiet) -> Built:
     """Firmware and harness, built once at a time across processes (tests and runs share the tree)."""
     BUILD_DIR.mkdir(parents=True, exist_ok=True)
     with open(BUILD_DIR / ".lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         try:
-            elf = build_firmware()
-            harness = build_harness()
+            elf = build_firmware(say)
+            harness = build_harness(say)
         finally:
             fcntl.flock(lock, fcntl.LOCK_UN)
     return Built(harness, elf)
