@@ -1,7 +1,11 @@
-"""Paper-style holding-force figure and a typical force-time trace (matplotlib, Agg backend)."""
+"""Report figures (matplotlib, Agg): holding force against vacuum as a jamming-gripper paper draws it, a typical
+force-time trace with its phases, and several campaigns on one axis. Phase colours and names are the live
+view's (`jamrig.palette`); legends sit outside the data so they never hide it."""
 
 from __future__ import annotations
 
+import textwrap
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -11,66 +15,108 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
-from jamrig.protocol.contract import CYCLE_PHASES, PHASE_LABELS
+from jamrig.palette import phase_label, phase_rgb01
+from jamrig.protocol.contract import CYCLE_PHASES
 from jamrig_analysis.stats import LinearFit
 
+SERIES_COLORS = ("#4c72b0", "#c44e52", "#55a868", "#8172b2", "#ccb974", "#64b5cd")
 
-def holding_force_figure(
-    cycles: pd.DataFrame, setpoints: pd.DataFrame, fit: LinearFit | None, path: Path, title: str = ""
-) -> Path:
-    """Bars = median per setpoint, whiskers = std, repeats as grey points, fit line with its equation."""
-    fig, ax = plt.subplots(figsize=(7.0, 4.5), dpi=110)
-    sp = setpoints["setpoint_kpa"].to_numpy()
-    step = float(np.min(np.diff(sp))) if sp.size > 1 else 10.0
-    width = 0.6 * step
-    ax.bar(sp, setpoints["median_n"], width=width, color="#4c72b0", alpha=0.75, label="median per setpoint")
-    ax.errorbar(
-        sp,
-        setpoints["median_n"],
-        yerr=setpoints["std_n"],
-        fmt="none",
-        ecolor="black",
-        capsize=4,
-        label="± standard deviation",
-    )
-    rng = np.random.default_rng(0)
-    jitter = rng.uniform(-0.15, 0.15, len(cycles)) * width
-    ax.scatter(cycles["setpoint_kpa"] + jitter, cycles["peak_force_n"], s=12, color="0.35", zorder=3, label="repeats")
-    if fit is not None:
-        xs = np.linspace(float(sp.min()), float(sp.max()), 100)
-        ax.plot(xs, fit.predict_n(xs), color="#c44e52", lw=2, label=fit.equation())
+
+@dataclass(frozen=True)
+class Series:
+    """One campaign as drawn: its label, every cycle's peak, the per-setpoint table and its fit."""
+
+    label: str
+    cycles: pd.DataFrame
+    setpoints: pd.DataFrame
+    fit: LinearFit | None
+
+
+def _draw_series(ax: plt.Axes, s: Series, color: str, offset_kpa: float, jitter_kpa: float, seed: int,
+                 band_label: bool) -> None:
+    rng = np.random.default_rng(seed)
+    x = s.cycles["setpoint_kpa"].to_numpy() + offset_kpa + rng.uniform(-jitter_kpa, jitter_kpa, len(s.cycles))
+    ax.scatter(x, s.cycles["peak_force_n"], s=10, color=color, alpha=0.35, lw=0, zorder=2, label="_nolegend_")
+    sp = s.setpoints["setpoint_kpa"].to_numpy() + offset_kpa
+    med = s.setpoints["median_n"].to_numpy()
+    yerr = np.vstack([med - s.setpoints["q1_n"].to_numpy(), s.setpoints["q3_n"].to_numpy() - med])
+    ax.errorbar(sp, med, yerr=yerr, fmt="o", ms=5, color=color, ecolor=color, capsize=3, zorder=3,
+                label=f"{s.label}: repeats, median and interquartile range")
+    if s.fit is not None:
+        xs = np.linspace(float(s.setpoints["setpoint_kpa"].min()), float(s.setpoints["setpoint_kpa"].max()), 100)
+        y = s.fit.predict_n(xs)
+        band = s.fit.band_n(xs)
+        kind = "weighted by repeat scatter" if s.fit.weighted else "least squares"
+        ax.plot(xs, y, color=color, lw=1.5, zorder=1, label=f"fit, {kind}: {s.fit.equation()}")
+        ax.fill_between(xs, y - band, y + band, color=color, alpha=0.15, lw=0, zorder=0,
+                        label="95 % confidence band of the fit" if band_label else "_nolegend_")
+
+
+def _finish(fig: plt.Figure, ax: plt.Axes, title: str) -> plt.Figure:
     ax.set_xlabel("vacuum below ambient [kPa]")
     ax.set_ylabel("holding force [N]")
-    if title:
-        ax.set_title(title)
-    ax.legend(fontsize=8, loc="upper left")
+    ax.set_title(textwrap.fill(title, 90), fontsize=9)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
+    fig.legend(loc="outside lower center", fontsize=7, ncol=1, frameon=False)
+    return fig
+
+
+def save(fig: plt.Figure, path: Path) -> Path:
     fig.savefig(path)
     plt.close(fig)
     return path
 
 
+def holding_force_fig(cycles: pd.DataFrame, setpoints: pd.DataFrame, fit: LinearFit | None,
+                      title: str = "holding force vs vacuum") -> plt.Figure:
+    """Repeats as points, the median with its interquartile range per setpoint, the fit with its band."""
+    fig, ax = plt.subplots(figsize=(7.0, 5.2), dpi=110, layout="constrained")
+    step = float(np.min(np.diff(setpoints["setpoint_kpa"]))) if len(setpoints) > 1 else 10.0
+    _draw_series(ax, Series("cycles", cycles, setpoints, fit), SERIES_COLORS[0], 0.0, 0.12 * step, 0, True)
+    return _finish(fig, ax, title)
+
+
+def holding_force_figure(cycles: pd.DataFrame, setpoints: pd.DataFrame, fit: LinearFit | None, path: Path,
+                         title: str = "holding force vs vacuum") -> Path:
+    return save(holding_force_fig(cycles, setpoints, fit, title), path)
+
+
+def compare_figure(series: list[Series], path: Path, title: str = "holding force vs vacuum") -> Path:
+    return save(compare_fig(series, title), path)
+
+
+def compare_fig(series: list[Series], title: str = "holding force vs vacuum") -> plt.Figure:
+    """Several campaigns (polished vs matte, DEM vs rig) on one axis, each with its points, medians and fit."""
+    fig, ax = plt.subplots(figsize=(7.5, 5.6), dpi=110, layout="constrained")
+    all_sp = np.unique(np.concatenate([s.setpoints["setpoint_kpa"].to_numpy() for s in series]))
+    step = float(np.min(np.diff(all_sp))) if all_sp.size > 1 else 10.0
+    n = len(series)
+    for i, s in enumerate(series):
+        offset = (i - (n - 1) / 2) * 0.18 * step  # side by side at shared setpoints
+        _draw_series(ax, s, SERIES_COLORS[i % len(SERIES_COLORS)], offset, 0.05 * step, i, i == 0)
+    return _finish(fig, ax, title)
+
+
 def trace_figure(trace: pd.DataFrame, peak_t_s: float, peak_force_n: float, path: Path, title: str) -> Path:
-    """Force over time for one cycle with the phases shaded and the peak marked; pressure on a twin axis."""
-    fig, ax = plt.subplots(figsize=(7.0, 4.0), dpi=110)
+    return save(trace_fig(trace, peak_t_s, peak_force_n, title), path)
+
+
+def trace_fig(trace: pd.DataFrame, peak_t_s: float, peak_force_n: float, title: str) -> plt.Figure:
+    """Force over time for one cycle with the phases shaded and the peak marked; vacuum on a twin axis."""
+    fig, ax = plt.subplots(figsize=(7.0, 4.6), dpi=110, layout="constrained")
     t = trace["t_s"].to_numpy()
     ph = trace["phase"].to_numpy()
-    colors = plt.get_cmap("Pastel1")
-    for i, p in enumerate(CYCLE_PHASES):
+    for p in CYCLE_PHASES:
         m = ph == p
         if m.any():
-            ax.axvspan(t[m].min(), t[m].max(), color=colors(i), alpha=0.5, lw=0, label=PHASE_LABELS[p])
+            ax.axvspan(t[m].min(), t[m].max(), color=phase_rgb01(p), alpha=0.18, lw=0, label=phase_label(p))
     ax.plot(t, trace["force_n"], color="black", lw=1, label="force")
     ax.plot([peak_t_s], [peak_force_n], "o", color="#c44e52", label=f"holding force {peak_force_n:.3g} N")
     ax.set_xlabel("time in cycle [s]")
     ax.set_ylabel("force [N] (positive = pulling up)")
     ax2 = ax.twinx()
-    ax2.plot(t, trace["pressure_kpa"], color="#4c72b0", lw=0.8, alpha=0.7)
+    ax2.plot(t, trace["pressure_kpa"], color="#4c72b0", lw=0.8, alpha=0.7, label="vacuum")
     ax2.set_ylabel("vacuum [kPa]", color="#4c72b0")
-    ax.set_title(title)
-    ax.legend(fontsize=7, loc="upper left", ncol=2)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    ax.set_title(textwrap.fill(title, 90), fontsize=9)
+    fig.legend(loc="outside lower center", fontsize=7, ncol=5, frameon=False)
+    return fig

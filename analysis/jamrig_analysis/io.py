@@ -365,8 +365,25 @@ def load_hdf5(path: str | Path) -> CampaignData:
     traces["phase"] = traces["phase"].astype(np.uint8)
     traces, quality = _judge(p, traces, names, lost, extra)
     meta = {k: _attr_str(rec.attrs[k]) for k in ("ended", "backend", "campaign_name", "created") if k in rec.attrs}
+    meta.update(_grain(_attr_str(rec.attrs.get("campaign_toml", ""))))
     cycles = _with_quality(cycles_from_traces(traces, order_map), quality)
     return CampaignData(source=str(p), kind="hdf5", cycles=cycles, traces=traces, meta=meta, quality=quality)
+
+
+def _grain(campaign_toml: str) -> dict[str, str]:
+    """The grain a recording's campaign names ([rig] grain_type, grain_diameter_mm), for titles and legends."""
+    import tomllib
+
+    try:
+        rig = tomllib.loads(campaign_toml).get("rig", {})
+    except (tomllib.TOMLDecodeError, TypeError):
+        return {}
+    out = {}
+    if isinstance(rig.get("grain_type"), str):
+        out["grain_type"] = rig["grain_type"]
+    if isinstance(rig.get("grain_diameter_mm"), int | float):
+        out["grain_diameter_mm"] = f"{rig['grain_diameter_mm']:g}"
+    return out
 
 
 def load(path: str | Path) -> CampaignData:

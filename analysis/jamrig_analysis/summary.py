@@ -12,7 +12,7 @@ import pandas as pd
 
 from jamrig_analysis.figures import holding_force_figure, trace_figure
 from jamrig_analysis.io import CampaignData, load, write_csv
-from jamrig_analysis.stats import LinearFit, linear_fit, pooled_repeat_std_n, setpoint_table
+from jamrig_analysis.stats import LinearFit, linear_fit, pooled_repeat_std_n, setpoint_table, weighted_linear_fit
 
 TYPICAL_TRACE_KPA = 40.0
 
@@ -27,6 +27,7 @@ class AnalysisResult:
     fit: LinearFit | None
     repeat_std_n: float
     paths: dict[str, Path] = field(default_factory=dict)
+    weighted_fit: LinearFit | None = None  # each cycle weighted by its setpoint's repeat scatter (the figure's)
 
 
 def typical_cycle(cycles: pd.DataFrame, target_kpa: float = TYPICAL_TRACE_KPA) -> tuple[float, int]:
@@ -54,8 +55,10 @@ def analyze(recording_path: str | Path, out_dir: str | Path,
     cycles = data.cycles.sort_values(["setpoint_kpa", "repeat"]).reset_index(drop=True)
     table = setpoint_table(cycles)
     fit: LinearFit | None = None
+    wfit: LinearFit | None = None
     if len(cycles) >= 3 and cycles["setpoint_kpa"].nunique() >= 2:
         fit = linear_fit(cycles["setpoint_kpa"].to_numpy(), cycles["peak_force_n"].to_numpy())
+        wfit = weighted_linear_fit(cycles["setpoint_kpa"].to_numpy(), cycles["peak_force_n"].to_numpy())
     rstd = pooled_repeat_std_n(cycles)
     paths: dict[str, Path] = {}
     paths["cycles"] = out / "cycles.csv"
@@ -65,8 +68,10 @@ def analyze(recording_path: str | Path, out_dir: str | Path,
     paths["fit"] = out / "fit.json"
     fit_doc = {
         "source": data.source,
-        "model": "peak_force_n = intercept_n + slope_n_per_kpa * setpoint_kpa (OLS over all cycles)",
-        "fit": fit.to_dict() if fit is not None else None,
+        "model": "peak_force_n = intercept_n + slope_n_per_kpa * setpoint_kpa",
+        "fit": fit.to_dict() if fit is not None else None,  # ordinary least squares over all cycles
+        # each cycle weighted by 1 / (its setpoint's repeat scatter)^2: what the figure draws
+        "weighted_fit": wfit.to_dict() if wfit is not None else None,
         "n_cycles": len(cycles),
         "n_setpoints": int(table.shape[0]),
         "repeat_std_n": None if not np.isfinite(rstd) else rstd,
@@ -76,8 +81,9 @@ def analyze(recording_path: str | Path, out_dir: str | Path,
     paths["fit"].write_text(json.dumps(fit_doc, indent=2) + "\n")
     on_step(ANALYZE_STEPS[2])
     name = Path(recording_path).name
+    what = describe(data)
     paths["holding_force"] = holding_force_figure(
-        cycles, table, fit, out / "holding_force.png", title=f"holding force vs vacuum: {name}"
+        cycles, table, wfit, out / "holding_force.png", title=f"holding force vs vacuum: {what}"
     )
     if data.has_traces:
         sp, rep = typical_cycle(cycles)
@@ -88,6 +94,17 @@ def analyze(recording_path: str | Path, out_dir: str | Path,
             float(row["peak_t_s"]),
             float(row["peak_force_n"]),
             out / "trace.png",
-            title=f"typical cycle: {sp:g} kPa, repeat {rep} ({name})",
+            title=f"typical cycle: {sp:g} kPa, repeat {rep} ({what}, {name})",
         )
-    return AnalysisResult(data=data, cycles=cycles, setpoints=table, fit=fit, repeat_std_n=rstd, paths=paths)
+    return AnalysisResult(data=data, cycles=cycles, setpoints=table, fit=fit, repeat_std_n=rstd, paths=paths,
+                          weighted_fit=wfit)
+
+
+def describe(data: CampaignData) -> str:
+    """What a campaign is, as a figure title says it: the grain and the campaign's name, else the file."""
+    grain = data.meta.get("grain_type", "")
+    name = data.meta.get("campaign_name", "")
+    diameter = data.meta.get("grain_diameter_mm", "")
+    grain_text = f"{diameter} mm {grain}".strip() if grain and diameter else grain
+    parts = [p for p in (grain_text, name) if p]
+    return " · ".join(parts) if parts else Path(data.source).name

@@ -205,7 +205,19 @@ def _cmd_analyze(a: argparse.Namespace) -> int:
     print(result.setpoints.to_string(index=False))
     if result.fit is not None:
         print(f"linear fit: {result.fit.equation()}")
+    if result.weighted_fit is not None:
+        print(f"weighted by repeat scatter: {result.weighted_fit.equation()}")
     for p in result.paths.values():
+        print(f"wrote {p}")
+    return 0
+
+
+def _cmd_compare(a: argparse.Namespace) -> int:
+    from jamrig_analysis.compare import compare
+
+    out = compare([Path(p) for p in a.inputs], Path(a.out), labels=a.label)
+    print(out.table.to_string(index=False))
+    for p in out.paths.values():
         print(f"wrote {p}")
     return 0
 
@@ -339,6 +351,13 @@ def build_parser() -> argparse.ArgumentParser:
     po = sub.add_parser("ports", help="list the connected boards (Arduino, CH340 and FTDI by USB id)")
     po.add_argument("--all", action="store_true", help="list every serial port, boards or not")
     po.set_defaults(func=_cmd_ports)
+
+    co = sub.add_parser("compare", help="several campaigns (polished vs matte, DEM vs rig) on one holding-force axis")
+    co.add_argument("inputs", nargs="+", help="recordings (.h5), trace CSVs or summary CSVs, two or more")
+    co.add_argument("--out", required=True, help="folder for compare.png and compare.csv")
+    co.add_argument("--label", action="append", help="a legend label per input, in order (default: grain and "
+                    "campaign name, else the file name)")
+    co.set_defaults(func=_cmd_compare)
 
     e = sub.add_parser("export", help="export a recording as CSV")
     e.add_argument("recording", help="the recording to export (FILE.h5)")

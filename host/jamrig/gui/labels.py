@@ -3,23 +3,14 @@
 from __future__ import annotations
 
 from jamrig.link.probe import is_safe
+from jamrig.palette import PHASE_COLORS, phase_label
 from jamrig.protocol import messages as m
 from jamrig.protocol.explain import FaultMeaning, explain_fault
 
 __all__ = ["PHASE_COLORS", "PHASE_NAMES", "RIG_FLAGS", "FaultMeaning", "explain_fault", "flags_text", "is_safe",
-           "phase_name"]
+           "phase_label", "phase_name"]
 
 PHASE_NAMES: dict[int, str] = {int(p): p.name.lower() for p in m.Phase}
-
-# (r, g, b) per phase; shading uses them with a low alpha, the legend at full strength
-PHASE_COLORS: dict[int, tuple[int, int, int]] = {
-    m.Phase.HOME: (140, 140, 140),
-    m.Phase.TARE: (70, 150, 220),
-    m.Phase.CONDITION: (160, 100, 200),
-    m.Phase.APPROACH: (240, 150, 40),
-    m.Phase.JAM: (60, 170, 90),
-    m.Phase.LIFT: (220, 70, 70),
-}
 
 RIG_FLAGS: list[tuple[m.Flag, str]] = [
     (m.Flag.PUMP_ON, "pump"),
@@ -32,6 +23,7 @@ RIG_FLAGS: list[tuple[m.Flag, str]] = [
 
 
 def phase_name(phase: int) -> str:
+    """The phase's name alone (`approach`); `phase_label` gives the number with it, as figures do."""
     return PHASE_NAMES.get(int(phase), f"phase {phase}")
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6 import QtCore, QtGui, QtWidgets
 
-from jamrig.gui.labels import PHASE_COLORS, phase_name
+from jamrig.gui.labels import PHASE_COLORS, phase_label
 from jamrig.samples import COL, Calib, as_array, to_physical
 
 pg.setConfigOptions(antialias=False, background="w", foreground="k")
@@ -128,8 +128,8 @@ def phase_legend_html() -> str:
     """A one-line legend: a coloured square and the name of each phase."""
     parts = []
     for ph, (r, g, b) in PHASE_COLORS.items():
-        parts.append(f'<span style="color: rgb({r},{g},{b}); font-size: 14pt;">&#9632;</span>&nbsp;{ph} '
-                     f"{phase_name(ph)}")
+        parts.append(f'<span style="color: rgb({r},{g},{b}); font-size: 14pt;">&#9632;</span>&nbsp;'
+                     f"{phase_label(ph)}")
     return "&nbsp;&nbsp;&nbsp;".join(parts)
 
 
