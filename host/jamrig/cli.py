@@ -396,7 +396,8 @@ def build_parser() -> argparse.ArgumentParser:
     dm.add_argument("campaign", help="campaign TOML file")
     dm.add_argument("--out", required=True, help="recording to write (FILE.h5, backend dem)")
     dm.add_argument("--scale", choices=["ci", "paper"], default="ci",
-                    help="ci: reduced bed, about a minute on 2 cores; paper: the paper's full bed (hours)")
+                    help="ci: a reduced bed (minutes; the run prints its estimate from the measured speed); "
+                         "paper: the paper's full bed (hours on one machine)")
     dm.add_argument("--np", type=int, default=1, help="MPI ranks (mpirun -np N)")
     dm.add_argument("--seeds", type=int, default=None, help="insertion seeds per setpoint (default 3 ci, 5 paper)")
     dm.add_argument("--quiet", action="store_true", help="no progress output")

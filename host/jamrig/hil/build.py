@@ -62,7 +62,7 @@ def build_firmware(say: Callable[[str], None] = _quiet) -> Path:
     dry = subprocess.run(["make", "-n", "--no-print-directory", "firmware"], cwd=REPO, capture_output=True, text=True)
     stale = "avr-g++" in dry.stdout  # something to compile or link
     if stale:
-        say("hil: building the firmware (make firmware, about a minute the first time) ...")
+        say("hil: building the firmware (make firmware) ...")
     _run(["make", "--no-print-directory", "firmware"], "make firmware")
     if not FIRMWARE_ELF.is_file():
         raise BuildError(f"make firmware did not produce {FIRMWARE_ELF}")
