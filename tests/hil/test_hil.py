@@ -87,7 +87,8 @@ def test_smoke_campaign_hil_peaks_match_plant(tmp_path: Path, built: Built) -> N
         assert abs(c.firmware_peak_force_n - truth) < 5 * NOISE_N, (c.firmware_peak_force_n, g)
         assert abs(c.peak_force_n - truth) < 5 * NOISE_N + rise, (c.peak_force_n, g)
         assert abs(c.peak_force_n - g["hold_terms"]["force_n"]) < 5 * NOISE_N + rise, (c.peak_force_n, g)
-    assert dev.stats()["speed"] > 0.3
+    # the emulator ran the whole campaign in emulated time (its speed is a bench figure, not a test's)
+    assert dev.stats()["emulated_s"] >= sum(float(c.traces["t_s"][-1]) for c in cycles)
 
 
 def test_safety_timings_emulated(hil: tuple[HilDevice, Probe]) -> None:
