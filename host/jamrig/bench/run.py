@@ -20,6 +20,7 @@ GROUPS = {
     "jamrig.bench.host_speed": "host link decode rate, CPU at line rate, HDF5 write rate",
     "jamrig.bench.recording_cost": "recording: bytes written per cycle over a 72-cycle campaign at 4530 Hz",
     "jamrig.bench.sim_speed": "simulated rig speed on the smoke campaign",
+    "jamrig.bench.startup": "start-up latency: jamrig --help, connecting to the simulated rig",
     "jamrig.bench.analysis_speed": "peak extraction, reconcile, reconcile-bench",
     "jamrig.bench.gui_speed": "live view redraw rate at the maximum sample rate",
     "jamrig.bench.dem_speed": "LIGGGHTS particle steps/s, ci and paper scales, 1 and 2 ranks",
