@@ -272,6 +272,17 @@ def _cmd_dem(a: argparse.Namespace) -> int:
     from jamrig.dem import run_dem
     from jamrig.dem.run import LiggghtsError
 
+    if a.write_deck:
+        from jamrig.dem.jobs import SCRIPT, write_jobs
+
+        jobs = write_jobs(a.campaign, a.write_deck, scale=a.scale, seeds=a.seeds, np=a.np)
+        n_settle = sum(j.kind == "settle" for j in jobs)
+        print(f"wrote {n_settle} settle and {len(jobs) - n_settle} pressure decks under {a.write_deck} (nothing run); "
+              f"run them in order with {Path(a.write_deck) / SCRIPT}")
+        return 0
+    if not a.out:
+        print("jamrig dem: give --out FILE.h5 (or --write-deck DIR to write the decks only)", file=sys.stderr)
+        return 2
     try:
         out = run_dem(a.campaign, a.out, scale=a.scale, np=a.np, seeds=a.seeds, progress=not a.quiet)
     except LiggghtsError as exc:
@@ -394,7 +405,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     dm = sub.add_parser("dem", help="run the campaign's DEM model on LIGGGHTS into a recording")
     dm.add_argument("campaign", help="campaign TOML file")
-    dm.add_argument("--out", required=True, help="recording to write (FILE.h5, backend dem)")
+    dm.add_argument("--out", help="recording to write (FILE.h5, backend dem)")
+    dm.add_argument("--write-deck", metavar="DIR", help="write every job's LIGGGHTS deck and meshes into DIR with "
+                    "run_all.sh, and run nothing")
     dm.add_argument("--scale", choices=["ci", "paper"], default="ci",
                     help="ci: a reduced bed (minutes; the run prints its estimate from the measured speed); "
                          "paper: the paper's full bed (hours on one machine)")

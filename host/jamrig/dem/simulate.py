@@ -13,7 +13,8 @@ from pathlib import Path
 from tqdm import tqdm
 
 from jamrig.campaign.config import load_campaign
-from jamrig.dem.deck import DemModel, build_model, insertion_seed, mesh_texts, pressure_deck, settle_deck
+from jamrig.dem.deck import build_model, mesh_texts
+from jamrig.dem.jobs import DECK, HISTORY, plan_jobs, write_job
 from jamrig.dem.parse import parse_history
 from jamrig.dem.record import (
     CycleRun,
@@ -25,10 +26,6 @@ from jamrig.dem.record import (
 )
 from jamrig.dem.run import LOG, LiggghtsRun, run_liggghts
 from jamrig.dem.scale import get_scale
-
-DECK = "in.liggghts"
-HISTORY = "history.txt"
-RESTART = "settled.restart"
 
 
 @dataclass
@@ -52,13 +49,6 @@ class _Progress:
         self.bar.set_postfix_str(label)
         if self.lines:
             print(f"dem: {label}", file=sys.stderr, flush=True)
-
-
-def _write_inputs(workdir: Path, model: DemModel, deck: str) -> None:
-    workdir.mkdir(parents=True, exist_ok=True)
-    (workdir / DECK).write_text(deck)
-    for name, text in mesh_texts(model).items():
-        (workdir / name).write_text(text)
 
 
 def _log_text(run: LiggghtsRun) -> str:
@@ -87,8 +77,9 @@ def run_dem(campaign_path: str | Path, out: str | Path, scale: str = "ci", np: i
     out.parent.mkdir(parents=True, exist_ok=True)
     base = Path(workdir) if workdir is not None else Path(tempfile.mkdtemp(prefix="jamrig-dem-"))
     base.mkdir(parents=True, exist_ok=True)
-    plan = [{"index": i + 1, "setpoint_kpa": sp, "repeat": k + 1}
-            for i, (k, sp) in enumerate((k, sp) for k in range(model.n_seeds) for sp in model.setpoints_kpa)]
+    jobs = plan_jobs(model)
+    plan = [{"index": j.plan_index, "setpoint_kpa": j.setpoint_kpa, "repeat": j.seed_index + 1}
+            for j in jobs if j.kind == "pressure"]
     total = model.n_seeds * model.steps.settle_run + len(plan) * model.steps.pressure_run
     on_tty = sys.stderr.isatty()
     bar = tqdm(total=total, unit="step", unit_scale=True, dynamic_ncols=True, file=sys.stderr,
@@ -104,11 +95,9 @@ def run_dem(campaign_path: str | Path, out: str | Path, scale: str = "ci", np: i
     particle_steps = 0
     loop_s = 0.0
     try:
-        for k in range(model.n_seeds):
-            seed = insertion_seed(k)
-            sdir = base / f"seed{k + 1:02d}"
-            deck = settle_deck(model, k, history=HISTORY, restart=RESTART)
-            _write_inputs(sdir, model, deck)
+        for sjob in (j for j in jobs if j.kind == "settle"):
+            k, seed = sjob.seed_index, sjob.insertion_seed
+            sdir, deck = write_job(base, model, sjob)
             bar.set_postfix_str(f"seed {k + 1}/{model.n_seeds}: insert, settle, cube in")
             srun = run_liggghts(sdir, DECK, np, HISTORY, prog.step_cb(0))
             particle_steps += srun.log.particle_steps
@@ -121,11 +110,9 @@ def run_dem(campaign_path: str | Path, out: str | Path, scale: str = "ci", np: i
             if writer is None:
                 writer = open_recording(out, campaign, model, plan, srun.log.version, mesh_texts(model))
             write_settle_provenance(writer, k, seed, deck, _log_text(srun), settle_text, srun.wall_s)
-            for sp in model.setpoints_kpa:
-                entry = next(p for p in plan if p["repeat"] == k + 1 and p["setpoint_kpa"] == sp)
-                pdir = sdir / f"p{entry['index']:04d}"
-                pdeck = pressure_deck(model, sp, history=HISTORY, restart=f"../{RESTART}")
-                _write_inputs(pdir, model, pdeck)
+            for pjob in (j for j in jobs if j.kind == "pressure" and j.after == sjob.folder):
+                sp = float(pjob.setpoint_kpa or 0.0)
+                pdir, pdeck = write_job(base, model, pjob)
                 bar.set_postfix_str(f"{sp:g} kPa seed {k + 1}")
                 started = now_iso()
                 prun = run_liggghts(pdir, DECK, np, HISTORY, prog.step_cb(model.steps.settle_run))
@@ -133,7 +120,7 @@ def run_dem(campaign_path: str | Path, out: str | Path, scale: str = "ci", np: i
                 loop_s += prun.log.loop_s
                 htext = (pdir / HISTORY).read_text()
                 cycle = write_cycle(writer, model, campaign, CycleRun(
-                    plan_index=entry["index"], setpoint_kpa=sp, seed_index=k, insertion_seed=seed,
+                    plan_index=int(pjob.plan_index or 0), setpoint_kpa=sp, seed_index=k, insertion_seed=seed,
                     settle=settle, pressure=parse_history(htext, str(pdir / HISTORY)), deck=pdeck,
                     log_text=_log_text(prun), history_text=htext, started=started, wall_s=prun.wall_s))
                 prog.finish_run(model.steps.pressure_run,

@@ -1,0 +1,94 @@
+"""A DEM campaign as its LIGGGHTS jobs: one settle run per insertion seed, then one pressure run per setpoint
+that starts from that seed's restart file. `write_jobs` writes every job's deck and meshes without running
+anything (`jamrig dem ... --write-deck DIR`), with a script that runs them in order, so a user can inspect them
+or submit them by hand; `jamrig dem` runs the same decks itself.
+"""
+
+from __future__ import annotations
+
+import shlex
+from dataclasses import dataclass
+from pathlib import Path
+
+from jamrig.campaign.config import load_campaign
+from jamrig.dem.deck import DemModel, build_model, insertion_seed, mesh_texts, pressure_deck, settle_deck
+from jamrig.dem.run import LOG
+from jamrig.dem.scale import get_scale
+
+DECK = "in.liggghts"
+HISTORY = "history.txt"
+RESTART = "settled.restart"
+SCRIPT = "run_all.sh"
+
+
+@dataclass(frozen=True)
+class Job:
+    """One LIGGGHTS run: its folder (relative to the campaign's), what it is, and what it needs first."""
+
+    folder: str
+    kind: str  # settle or pressure
+    seed_index: int
+    insertion_seed: int
+    setpoint_kpa: float | None = None
+    plan_index: int | None = None
+    after: str | None = None  # the settle job whose restart file this one reads
+
+
+def plan_jobs(model: DemModel) -> list[Job]:
+    """Every job of the campaign in an order that runs: each seed's settle before its pressure runs."""
+    jobs = []
+    index = 0
+    for k in range(model.n_seeds):
+        settle = f"seed{k + 1:02d}"
+        jobs.append(Job(settle, "settle", k, insertion_seed(k)))
+        for sp in model.setpoints_kpa:
+            index += 1
+            jobs.append(Job(f"{settle}/p{index:04d}", "pressure", k, insertion_seed(k), sp, index, settle))
+    return jobs
+
+
+def job_deck(model: DemModel, job: Job) -> str:
+    if job.kind == "settle":
+        return settle_deck(model, job.seed_index, history=HISTORY, restart=RESTART)
+    assert job.setpoint_kpa is not None
+    return pressure_deck(model, job.setpoint_kpa, history=HISTORY, restart=f"../{RESTART}")
+
+
+def write_job(root: Path, model: DemModel, job: Job) -> tuple[Path, str]:
+    """The job's folder under root with its deck and meshes; returns the folder and the deck's text."""
+    folder = root / job.folder
+    folder.mkdir(parents=True, exist_ok=True)
+    deck = job_deck(model, job)
+    (folder / DECK).write_text(deck)
+    for name, text in mesh_texts(model).items():
+        (folder / name).write_text(text)
+    return folder, deck
+
+
+def write_jobs(campaign_path: str | Path, out_dir: str | Path, scale: str = "ci", seeds: int | None = None,
+               np: int = 1) -> list[Job]:
+    """Writes every job's deck and meshes under out_dir and `run_all.sh` (mpirun -np `np`); runs nothing.
+    Refuses a folder that already holds files (nothing is overwritten)."""
+    if np < 1:
+        raise ValueError(f"--np {np}: must be at least 1")
+    campaign = load_campaign(campaign_path)
+    model = build_model(campaign, get_scale(scale), seeds)
+    root = Path(out_dir)
+    if root.exists() and any(root.iterdir()):
+        raise FileExistsError(f"{root} is not empty: choose a new folder for the decks")
+    root.mkdir(parents=True, exist_ok=True)
+    jobs = plan_jobs(model)
+    for job in jobs:
+        write_job(root, model, job)
+    run = "liggghts" if np == 1 else f"mpirun -np {np} liggghts"
+    lines = ["#!/bin/sh", f"# {len(jobs)} LIGGGHTS jobs of campaign {campaign.name!r} at {scale} scale, in order:",
+             "# each seed's settle run writes settled.restart, which its pressure runs read.", "set -e",
+             'cd "$(dirname "$0")"']
+    for job in jobs:
+        what = (f"settle, insertion seed {job.insertion_seed}" if job.kind == "settle"
+                else f"{job.setpoint_kpa:g} kPa on {job.after}")
+        lines.append(f"( cd {shlex.quote(job.folder)} && {run} -in {DECK} -log {LOG} > screen.txt )  # {what}")
+    script = root / SCRIPT
+    script.write_text("\n".join(lines) + "\n")
+    script.chmod(0o755)
+    return jobs
