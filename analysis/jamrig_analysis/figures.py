@@ -97,19 +97,24 @@ def compare_fig(series: list[Series], title: str = "holding force vs vacuum") ->
     return _finish(fig, ax, title)
 
 
-def trace_figure(trace: pd.DataFrame, peak_t_s: float, peak_force_n: float, path: Path, title: str) -> Path:
-    return save(trace_fig(trace, peak_t_s, peak_force_n, title), path)
+def trace_figure(trace: pd.DataFrame, peak_t_s: float, peak_force_n: float, path: Path, title: str,
+                 labels: dict[int, str] | None = None) -> Path:
+    return save(trace_fig(trace, peak_t_s, peak_force_n, title, labels), path)
 
 
-def trace_fig(trace: pd.DataFrame, peak_t_s: float, peak_force_n: float, title: str) -> plt.Figure:
-    """Force over time for one cycle with the phases shaded and the peak marked; vacuum on a twin axis."""
+def trace_fig(trace: pd.DataFrame, peak_t_s: float, peak_force_n: float, title: str,
+              labels: dict[int, str] | None = None) -> plt.Figure:
+    """Force over time for one cycle with the phases shaded (named by `labels`, default the rig's) and the peak
+    marked; vacuum on a twin axis."""
+    names = labels or {}
     fig, ax = plt.subplots(figsize=(7.0, 4.6), dpi=110, layout="constrained")
     t = trace["t_s"].to_numpy()
     ph = trace["phase"].to_numpy()
     for p in CYCLE_PHASES:
         m = ph == p
         if m.any():
-            ax.axvspan(t[m].min(), t[m].max(), color=phase_rgb01(p), alpha=0.18, lw=0, label=phase_label(p))
+            ax.axvspan(t[m].min(), t[m].max(), color=phase_rgb01(p), alpha=0.18, lw=0,
+                       label=names.get(int(p), phase_label(p)))
     ax.plot(t, trace["force_n"], color="black", lw=1, label="force")
     ax.plot([peak_t_s], [peak_force_n], "o", color="#c44e52", label=f"holding force {peak_force_n:.3g} N")
     ax.set_xlabel("time in cycle [s]")

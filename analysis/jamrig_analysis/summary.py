@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from jamrig.palette import phase_labels
 from jamrig_analysis.figures import holding_force_figure, trace_figure
 from jamrig_analysis.io import CampaignData, load, write_csv
 from jamrig_analysis.stats import LinearFit, linear_fit, pooled_repeat_std_n, setpoint_table, weighted_linear_fit
@@ -95,6 +96,7 @@ def analyze(recording_path: str | Path, out_dir: str | Path,
             float(row["peak_force_n"]),
             out / "trace.png",
             title=f"typical cycle: {sp:g} kPa, repeat {rep} ({what}, {name})",
+            labels=phase_labels(data.meta.get("backend", "")),
         )
     return AnalysisResult(data=data, cycles=cycles, setpoints=table, fit=fit, repeat_std_n=rstd, paths=paths,
                           weighted_fit=wfit)

@@ -27,3 +27,13 @@ def phase_rgb01(phase: int) -> tuple[float, float, float]:
 def phase_label(phase: int) -> str:
     """`4 approach`: the number and the schema's name, everywhere a phase is shown."""
     return PHASE_LABELS.get(int(phase), f"phase {phase}")
+
+
+def phase_labels(backend: str = "") -> dict[int, str]:
+    """The phases' names for a recording of `backend`: a DEM run's own (insert, settle, ...), else the rig's."""
+    if backend == "dem":
+        from jamrig.dem.deck import PHASE_LABELS as DEM_PHASE_LABELS
+
+        return DEM_PHASE_LABELS
+    return dict(PHASE_LABELS)
+

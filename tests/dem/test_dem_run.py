@@ -92,3 +92,17 @@ def test_reconcile_dem_against_a_rig_recording(dem_recording: tuple[Path, float]
     doc = json.loads((out / "report.json").read_text())
     assert {"mismatch", "effect", "fit"} <= set(doc)
     assert doc["fit"]["before"]["rmse_n"] >= 0 and (out / "report.md").exists()
+
+
+def test_dem_traces_are_named_by_the_dems_own_phases(dem_recording: tuple[Path, float]) -> None:
+    from jamrig.palette import phase_labels
+    from jamrig_analysis.figures import trace_fig
+
+    data = load(dem_recording[0])
+    labels = phase_labels(data.meta["backend"])
+    assert labels[1] == "1 insert" and labels[2] == "2 settle" and phase_labels("sim")[1] == "1 home"
+    sp, rep = float(data.cycles["setpoint_kpa"].iloc[0]), int(data.cycles["repeat"].iloc[0])
+    fig = trace_fig(data.cycle_trace(sp, rep), 0.0, 0.0, "dem cycle", labels)
+    texts = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert "1 insert" in texts and "2 settle" in texts and "5 pressure" in texts
+    assert not any(t in texts for t in ("1 home", "2 tare", "5 jam"))

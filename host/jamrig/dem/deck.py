@@ -37,6 +37,9 @@ FIRST_PRIME_SEED = 10007  # LIGGGHTS insertion seeds must be primes above 10000
 
 # Recorded phase numbers (the rig's six phases; 3, the conditioning pulses, has no DEM counterpart).
 PHASE_INSERT, PHASE_SETTLE, PHASE_CUBE_IN, PHASE_PRESSURE, PHASE_CUBE_OUT = 1, 2, 4, 5, 6
+# what each phase number means in a DEM recording (figures and reports name them so, not as the rig's phases)
+PHASE_LABELS: dict[int, str] = {PHASE_INSERT: "1 insert", PHASE_SETTLE: "2 settle", PHASE_CUBE_IN: "4 cube in",
+                                PHASE_PRESSURE: "5 pressure", PHASE_CUBE_OUT: "6 cube out"}
 
 Vec = tuple[float, float, float]
 
