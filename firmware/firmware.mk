@@ -53,7 +53,7 @@ firmware-test: setup
 	@$(FW_NATIVE)/firmware_tests --gtest_brief=1
 	@$(PY) -m pytest -q -p no:cacheprovider $(FW_DIR)/tools/test_tools.py
 
-# Runs the image in simavr (needs Debian's simavr and libsimavr-dev; the HIL suite of issue 6 is
+# Runs the image in simavr (needs Debian's simavr and libsimavr-dev; the HIL suite in tests/hil is
 # the full test): boot, replies, homing, exact step counts, 500 Hz telemetry, stack and pass time.
 .PHONY: firmware-probe
 firmware-probe: firmware

@@ -23,7 +23,7 @@ from jamrig.hil.timing import (
 from jamrig.protocol import messages as m
 
 BAUDS = (115200, 1_000_000)
-EMULATED_S = 600.0  # 10 emulated minutes per baud rate (issue 9); both run in parallel, about 9 wall minutes
+EMULATED_S = 600.0  # 10 emulated minutes per baud rate; both run in parallel, about 9 wall minutes
 SAMPLE_BYTES = len(m.Sample(t_us=0, position_steps=0, vacuum_pa=0, load_counts=0, phase=0, flags=0).pack())
 TARGET = 0.80
 

@@ -10,7 +10,7 @@ from jamrig.link.probe import Probe
 from jamrig.protocol import messages as m
 
 CYCLES_PER_MS = TICK_CYCLES  # 16 MHz
-ABORT_TARGET_MS = 1.0  # issue 9 (issue 6 asked for 5 ms)
+ABORT_TARGET_MS = 1.0  # ABORT to vent valve open
 OVER_VACUUM_TARGET_MS = 5.0
 HEARTBEAT_MARGIN_MS = 5.0
 
