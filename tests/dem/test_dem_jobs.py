@@ -9,7 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from jamrig.dem.jobs import DECK, RESTART, SCRIPT
+from jamrig.dem.jobs import DECK, HISTORY, RESTART, SCRIPT
+from jamrig.dem.parse import parse_history
 from jamrig.dem.run import run_liggghts
 
 CAMPAIGN = """\
@@ -54,8 +55,9 @@ def test_every_job_is_written_in_an_order_that_runs(decks: Path) -> None:
 def test_the_written_decks_run_by_hand(decks: Path) -> None:
     settle = run_liggghts(decks / "seed01", DECK, 1)
     assert (decks / "seed01" / RESTART).exists() and settle.log.inserted > 0
-    pressure = run_liggghts(decks / "seed01" / "p0001", DECK, 1)
-    assert (decks / "seed01" / "p0001" / "history.txt").stat().st_size > 0 and pressure.wall_s > 0
+    run_liggghts(decks / "seed01" / "p0001", DECK, 1)
+    history = decks / "seed01" / "p0001" / HISTORY
+    assert len(parse_history(history.read_text(), str(history))) > 0  # the pressure run read the settled bed
 
 
 def test_a_folder_with_files_is_refused(decks: Path, tmp_path: Path) -> None:
