@@ -9,7 +9,7 @@ import pandas as pd
 
 from jamrig_analysis.figures import Series, compare_figure
 from jamrig_analysis.io import InputError, load, write_csv
-from jamrig_analysis.stats import setpoint_table, weighted_linear_fit
+from jamrig_analysis.stats import campaign_fits, setpoint_table
 from jamrig_analysis.summary import describe
 
 
@@ -25,22 +25,15 @@ def compare(inputs: list[Path], out_dir: Path, labels: list[str] | None = None) 
         raise InputError("compare needs two or more inputs (e.g. polished.h5 matte.h5)")
     if labels is not None and len(labels) != len(inputs):
         raise InputError(f"{len(labels)} --label for {len(inputs)} inputs: give one per input, in order")
+    loaded = [load(path) for path in inputs]
+    names = labels or [describe(d) for d in loaded]
+    if len(set(names)) < len(names):  # two campaigns of one name: tell them apart by file
+        names = [f"{n} ({p.name})" for n, p in zip(names, inputs, strict=True)]
     series, tables = [], []
-    for i, path in enumerate(inputs):
-        data = load(path)
-        label = labels[i] if labels else describe(data)
-        cycles = data.cycles
-        table = setpoint_table(cycles)
-        fit = None
-        if len(cycles) >= 3 and cycles["setpoint_kpa"].nunique() >= 2:
-            fit = weighted_linear_fit(cycles["setpoint_kpa"].to_numpy(), cycles["peak_force_n"].to_numpy())
-        series.append(Series(label, cycles, table, fit))
-        tables.append(table.assign(campaign=label, source=str(path)))
-    if len({s.label for s in series}) < len(series):
-        series = [Series(f"{s.label} ({Path(p).name})", s.cycles, s.setpoints, s.fit) for s, p in zip(series, inputs,
-                                                                                                     strict=True)]
-        for t, s in zip(tables, series, strict=True):
-            t["campaign"] = s.label
+    for name, data, path in zip(names, loaded, inputs, strict=True):
+        table = setpoint_table(data.cycles)
+        series.append(Series(name, data.cycles, table, campaign_fits(data.cycles)[1]))
+        tables.append(table.assign(campaign=name, source=str(path)))
     out_dir.mkdir(parents=True, exist_ok=True)
     joint = pd.concat(tables, ignore_index=True)
     joint = joint[["campaign", *[c for c in joint.columns if c not in ("campaign", "source")], "source"]]

@@ -140,3 +140,12 @@ def weighted_linear_fit(pressure_kpa: np.ndarray, force_n: np.ndarray) -> Linear
         weighted=True,
     )
 
+
+def campaign_fits(cycles: pd.DataFrame) -> tuple[LinearFit | None, LinearFit | None]:
+    """(ordinary, weighted) fits of peak force against vacuum, or (None, None) with fewer than 3 cycles at
+    2 setpoints."""
+    if len(cycles) < 3 or cycles["setpoint_kpa"].nunique() < 2:
+        return None, None
+    x, y = cycles["setpoint_kpa"].to_numpy(), cycles["peak_force_n"].to_numpy()
+    return linear_fit(x, y), weighted_linear_fit(x, y)
+

@@ -13,7 +13,7 @@ import pandas as pd
 from jamrig.palette import phase_labels
 from jamrig_analysis.figures import holding_force_figure, trace_figure
 from jamrig_analysis.io import CampaignData, load, write_csv
-from jamrig_analysis.stats import LinearFit, linear_fit, pooled_repeat_std_n, setpoint_table, weighted_linear_fit
+from jamrig_analysis.stats import LinearFit, campaign_fits, pooled_repeat_std_n, setpoint_table
 
 TYPICAL_TRACE_KPA = 40.0
 
@@ -55,11 +55,7 @@ def analyze(recording_path: str | Path, out_dir: str | Path,
     out.mkdir(parents=True, exist_ok=True)
     cycles = data.cycles.sort_values(["setpoint_kpa", "repeat"]).reset_index(drop=True)
     table = setpoint_table(cycles)
-    fit: LinearFit | None = None
-    wfit: LinearFit | None = None
-    if len(cycles) >= 3 and cycles["setpoint_kpa"].nunique() >= 2:
-        fit = linear_fit(cycles["setpoint_kpa"].to_numpy(), cycles["peak_force_n"].to_numpy())
-        wfit = weighted_linear_fit(cycles["setpoint_kpa"].to_numpy(), cycles["peak_force_n"].to_numpy())
+    fit, wfit = campaign_fits(cycles)
     rstd = pooled_repeat_std_n(cycles)
     paths: dict[str, Path] = {}
     paths["cycles"] = out / "cycles.csv"

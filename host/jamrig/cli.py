@@ -13,11 +13,13 @@ from jamrig.backends import BACKENDS
 if TYPE_CHECKING:
     import pandas as pd
 
+    from jamrig.campaign import Campaign, PlannedCycle
+
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 
 def _cmd_run(a: argparse.Namespace) -> int:
-    from jamrig.campaign import CampaignError, load_campaign
+    from jamrig.campaign import CampaignError, PlannedCycle, load_campaign, make_plan, parse_campaign
     from jamrig.campaign.control import RunControl, sigint_control
     from jamrig.campaign.runner import ResumeError, remaining, run_campaign
     from jamrig.progress import TerminalProgress
@@ -46,9 +48,12 @@ def _cmd_run(a: argparse.Namespace) -> int:
             print(f"jamrig run: {out} exists; use --resume {out} to continue it, or another --out", file=sys.stderr)
             return 2
         total = campaign.n_cycles
-        _print_expected(campaign, None, a.backend or "sim")
+        _print_expected(campaign, make_plan(campaign)[0], a.backend or "sim")
     if a.resume:
-        _print_expected(None, rec, a.backend or str(rec.attrs.get("backend", "")))
+        done = rec.completed_plan_indices()
+        _print_expected(parse_campaign(str(rec.attrs["campaign_toml"]), require_plan=False),
+                        [PlannedCycle(**p) for p in rec.plan if p["index"] not in done],
+                        a.backend or str(rec.attrs.get("backend", "")))
     control = RunControl()
     bar = TerminalProgress(total, enabled=None if not a.quiet else False)
 
@@ -71,19 +76,12 @@ def _cmd_run(a: argparse.Namespace) -> int:
     return 0 if result.ended in ("complete", "stopped") else 1
 
 
-def _print_expected(campaign: object, rec: object, backend: str) -> None:
+def _print_expected(campaign: Campaign, plan: list[PlannedCycle], backend: str) -> None:
     """The rig time the (remaining) plan needs, before anything moves."""
-    from jamrig.campaign import PlannedCycle, make_plan, parse_campaign
     from jamrig.campaign.duration import campaign_s, cycle_s, format_s
 
-    if rec is not None:
-        campaign = parse_campaign(str(rec.attrs["campaign_toml"]), require_plan=False)  # type: ignore[attr-defined]
-        done = rec.completed_plan_indices()  # type: ignore[attr-defined]
-        plan = [PlannedCycle(**p) for p in rec.plan if p["index"] not in done]  # type: ignore[attr-defined]
-    else:
-        plan, _ = make_plan(campaign)  # type: ignore[arg-type]
-    total_s = campaign_s(campaign, plan)  # type: ignore[arg-type]
-    per = [cycle_s(campaign, sp) for sp in sorted({pc.setpoint_kpa for pc in plan})]  # type: ignore[arg-type]
+    total_s = campaign_s(campaign, plan)
+    per = [cycle_s(campaign, sp) for sp in sorted({pc.setpoint_kpa for pc in plan})]
     pace = {"sim": "; the simulated rig runs faster than real time",
             "hil": "; the firmware in simavr runs at about real time when the machine is idle, slower under load",
             "replay": "; a replay takes no rig time"}.get(backend, "")

@@ -117,13 +117,19 @@ class RecordingWriter:
                 yield f
             return
         try:
-            paged = PagedFile(fd)
-            with h5py.File(paged, "r+") as f:
+            with self._edit_paged(fd, self.path) as f:
                 yield f
-            self.written.file += paged.commit(self.path).total
             self.written.updates += 1
         finally:
             lock.__exit__(None, None, None)
+
+    @contextlib.contextmanager
+    def _edit_paged(self, fd: int, target: Path) -> Iterator[h5py.File]:
+        """The file behind fd opened for change through staged pages, committed to target afterwards."""
+        paged = PagedFile(fd)
+        with h5py.File(paged, "r+") as f:
+            yield f
+        self.written.file += paged.commit(target).total
 
     @contextlib.contextmanager
     def _update_copy(self) -> Iterator[h5py.File]:
@@ -133,10 +139,8 @@ class RecordingWriter:
                     os.fdopen(os.dup(fd), "wb") as dst:
                 shutil.copyfileobj(src, dst, 1 << 20)
             self.written.copied += os.fstat(fd).st_size
-            paged = PagedFile(fd)
-            with h5py.File(paged, "r+") as f:
+            with self._edit_paged(fd, self.tmp) as f:
                 yield f
-            self.written.file += paged.commit(self.tmp).total
             self.written.copies += 1
         finally:
             os.close(fd)
