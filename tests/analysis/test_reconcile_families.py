@@ -215,6 +215,35 @@ def test_alternating_cycles_are_not_given_a_name(tmp_path):
     assert serial["detected"]
 
 
+def test_every_other_cycle_differing_in_random_order_is_described_not_named(tmp_path):
+    # a second bag 25 % stronger used in turn, setpoints in random order: consecutive cycles are at other setpoints,
+    # so it is the cycle's parity in run order (not its neighbour's deviation) that shows it
+    rng = np.random.default_rng(21)
+
+    def two_bags(c, g):
+        return g * np.where(c["run_index"].to_numpy() % 2 == 0, 1.25, 1.0)
+
+    rep = reconcile_data(_sim(linear_law, rng), _real(linear_law, rng, two_bags), tmp_path)
+    signals = {s["feature"]: s for s in rep.doc["mismatch"]["all_signals"]}
+    assert signals["peak_force_alternation"]["detected"]
+    assert rep.doc["effects"] == [] and rep.doc["verdict"] == "unexplained", rep.doc["effect"]["reasons"]
+    assert "every other cycle" in rep.doc["discrepancy"]["text"]
+    # the same campaign with one bag: no alternation is seen
+    quiet = reconcile_data(_sim(linear_law, rng), _real(linear_law, rng), tmp_path / "q")
+    quiet_signals = {s["feature"]: s for s in quiet.doc["mismatch"]["all_signals"]}
+    assert not quiet_signals["peak_force_alternation"]["detected"]
+
+
+@pytest.mark.parametrize("seed", [23, 32, 40])
+def test_a_constant_bias_seen_at_the_vented_setpoint_is_named(tmp_path, seed):
+    # the load cell reads 0.12 N high on every cycle (a zero that drifted before the tare, summaries only): the
+    # vented cycles measure it best, so they always train when gripping setpoints are held out (in draws 32 and
+    # 40 the gripping scatter alone pulls the bias the wrong way)
+    rng = np.random.default_rng(seed)
+    rep = reconcile_data(_sim(linear_law, rng), _real(linear_law, rng, lambda c, g: g + 0.12), tmp_path)
+    assert rep.doc["verdict"] == "load_cell_drift", rep.doc["effect"]["reasons"]
+
+
 def test_effective_degrees_of_freedom_count_what_the_data_resolve():
     rng = np.random.default_rng(5)
     sim = _sim(linear_law, rng)

@@ -47,6 +47,7 @@ def describe(al: Aligned, signals: list[Signal], residual_n: np.ndarray, fits: d
         shape = "monotone in vacuum" if flips == 0 else ("one bump in vacuum" if flips == 1 else "non-monotone")
     order = next((s for s in signals if s.feature == "peak_force_run_order"), None)
     history = next((s for s in signals if s.feature == "peak_force_history"), None)
+    parity = next((s for s in signals if s.feature == "peak_force_alternation"), None)
     words = []
     if rng:
         words.append(f"{sign} of the holding force at {rng[0]:g}-{rng[1]:g} kPa")
@@ -58,6 +59,8 @@ def describe(al: Aligned, signals: list[Signal], residual_n: np.ndarray, fits: d
         words.append(f"changes with run order ({order.significance:.1f} sigma)")
     if history is not None and history.detected:
         words.append(f"depends on the previous cycle's vacuum ({history.significance:.1f} sigma)")
+    if parity is not None and parity.detected:
+        words.append(f"alternates between every other cycle in run order ({parity.significance:.1f} sigma)")
     for s in unexplained_traces:
         words.append(f"trace feature {s.feature} (phase {s.phase}) differs, {s.significance:.1f} sigma")
     return {
@@ -68,6 +71,7 @@ def describe(al: Aligned, signals: list[Signal], residual_n: np.ndarray, fits: d
         "shape": shape,
         "run_order_sigma": float(order.significance) if order is not None else None,
         "history_sigma": float(history.significance) if history is not None else None,
+        "alternation_sigma": float(parity.significance) if parity is not None else None,
         "trace_features": [s.feature for s in unexplained_traces],
         "per_setpoint": [
             {"setpoint_kpa": float(a), "mean_residual_n": float(b), "z": float(cz)}

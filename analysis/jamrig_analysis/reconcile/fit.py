@@ -218,15 +218,17 @@ def cross_validate(
     fit: ModelFit, ctx: ModelContext, y: np.ndarray, sigma: np.ndarray, groups: list[np.ndarray]
 ) -> None:
     """Leave-one-group-out prediction error for each grouping (setpoints, repeats), averaged: cv_rmse_n, cv_score
-    (in units of each cycle's sigma)."""
+    (in units of each cycle's sigma). Cycles whose group is NaN are never held out (they always train)."""
     rmses, scores = [], []
     for g in groups:
-        err = np.empty_like(y)
-        for val in np.unique(g):
+        g = np.asarray(g, dtype=np.float64)
+        tested = np.isfinite(g)
+        err = np.zeros_like(y)
+        for val in np.unique(g[tested]):
             test = g == val
             th = refit(fit, ctx, y, sigma, ~test)
             err[test] = predict(fit.terms, th, ctx.subset(test)) - y[test]
-        rmses.append(float(np.sqrt(np.mean(err**2))))
-        scores.append(float(np.sqrt(np.mean((err / sigma) ** 2))))
+        rmses.append(float(np.sqrt(np.mean(err[tested] ** 2))))
+        scores.append(float(np.sqrt(np.mean((err[tested] / sigma[tested]) ** 2))))
     fit.cv_rmse_n = float(np.mean(rmses))
     fit.cv_score = float(np.mean(scores))

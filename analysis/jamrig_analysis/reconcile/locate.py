@@ -23,6 +23,7 @@ CYCLE_FEATURES: dict[str, str] = {
     "peak_force_history": "previous cycle's vacuum",
     "peak_force_run_order": "run order",
     "peak_force_serial": "previous cycle's own deviation",
+    "peak_force_alternation": "cycle's parity in run order (every other cycle)",
 }
 
 # feature -> (signal name, phase, absolute reference when the sim has no traces, resolution floor)
@@ -298,6 +299,19 @@ def serial_z(cycles: pd.DataFrame, residual: np.ndarray) -> float:
     return float(np.sum(a * b) / den * np.sqrt(a.size))
 
 
+def run_parity(run_index: np.ndarray) -> np.ndarray:
+    """0, 1, 0, 1 ... along the run order (every other cycle), as floats in the cycles' own order."""
+    rank = np.argsort(np.argsort(np.asarray(run_index, dtype=np.float64), kind="stable"), kind="stable")
+    return (rank % 2).astype(np.float64)
+
+
+def alternation_z(cycles: pd.DataFrame, residual: np.ndarray) -> float:
+    """Signed z of a difference between every other cycle in run order (two bags or load cells used in turn, a
+    back-and-forth in the drive), within setpoints. Where run order follows the repeats, a per-repeat effect
+    aliases with it."""
+    return within_setpoint_z(cycles, residual, run_parity(cycles["run_index"].to_numpy()))[0]
+
+
 def cycle_signals(al: Aligned, residual: np.ndarray | None = None) -> list[Signal]:
     """Peak force against the cycle order: the previous cycle's vacuum (packing memory), run order (wear) and
     the previous cycle's own deviation (serial correlation)."""
@@ -318,6 +332,10 @@ def cycle_signals(al: Aligned, residual: np.ndarray | None = None) -> list[Signa
     z = serial_z(c, res)
     desc = f"consecutive cycles' peak-force deviations correlate ({z:+.1f} sigma, lag 1 in run order)"
     out.append(Signal("peak_force_serial", "peak_force_n", _two_sided_z(z), None, 6, None, desc,
+                      pd.DataFrame({"z": [z]}), float(np.sign(z))))
+    z = alternation_z(c, res)
+    desc = f"every other cycle in run order holds differently, within setpoints ({z:+.1f} sigma)"
+    out.append(Signal("peak_force_alternation", "peak_force_n", _two_sided_z(z), None, 6, None, desc,
                       pd.DataFrame({"z": [z]}), float(np.sign(z))))
     return out
 

@@ -17,13 +17,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import spearmanr
 
-from jamrig_analysis.reconcile.align import Aligned
+from jamrig_analysis.reconcile.align import VENTED_KPA, Aligned
 from jamrig_analysis.reconcile.candidates import CANDIDATES, REFERENCES, Family
 from jamrig_analysis.reconcile.context import ModelContext
 from jamrig_analysis.reconcile.fit import ModelFit, cross_validate, fit_model, predict
 from jamrig_analysis.reconcile.locate import (
     TRACE_ALPHA_Z,
     Signal,
+    alternation_z,
     cycle_signals,
     lack_of_fit_z,
     p_to_z,
@@ -33,6 +34,7 @@ from jamrig_analysis.reconcile.locate import (
 
 BIC_MIN_GAIN = 10.0
 BIC_AMBIGUOUS = 2.0
+ABSENT_Z = 2.0  # a required trace signature below detection but at least this strong (its way) is not absent
 SIGNATURE_MARGIN = 2.0  # a shaped family must beat the uniform gain by this much
 PAIR_PENALTY = 10.0  # a second effect must gain as much as a first one
 MEASURED_MARGIN = 10.0  # a form measured on the traces is kept unless a fitted form beats it by this much
@@ -113,6 +115,13 @@ def evidence_z(fam: Family, signals: list[Signal]) -> float:
     return best
 
 
+def signature_z(fam: Family, signals: list[Signal]) -> float:
+    """Largest significance of the family's trace features in its direction, detected or not."""
+    zs = [s.significance for s in signals if s.feature in fam.evidence
+          and (fam.evidence_sign == 0.0 or s.direction == fam.evidence_sign)]
+    return float(max(zs)) if zs else 0.0
+
+
 def score(fit: ModelFit, fams: dict[str, FamilyFit], ctx: ModelContext) -> float:
     """BIC minus the explained trace evidence, with the rate prior and the per-effect penalty."""
     s = fit.bic + PAIR_PENALTY * max(len(fit.terms) - 1, 0)
@@ -161,7 +170,7 @@ def fit_families(ctx: ModelContext, y: np.ndarray, sigma: np.ndarray, signals: l
             why = f"its cycle-level signature ({' or '.join(fam.requires_signal)}) is not detected"
         if why is None and fam.evidence_required and ctx.has_real_traces and ff.evidence_z == 0.0:
             shown = [e for e in fam.evidence if e in available]
-            if shown:
+            if shown and signature_z(fam, signals) < ABSENT_Z:
                 why = f"its trace signature ({', '.join(shown)}) is absent from the recording"
         if why is not None:
             ff.excluded = why
@@ -345,7 +354,9 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
         choice.caveats.append(f"on these data {best.label} is indistinguishable from a "
                               f"{ref_best.families[0].replace('_', ' ')} (BIC {ref_best.bic:.1f} vs score "
                               f"{best_score:.1f}): the physics named is the list's reading of that shape")
-    groups = [al.cycles["setpoint_kpa"].to_numpy(), al.cycles["repeat"].to_numpy() % 3]
+    # held-out gripping setpoints (the vented no-grip level always trains: it is not on the vacuum curve) and repeats
+    sp = al.cycles["setpoint_kpa"].to_numpy(dtype=np.float64)
+    groups = [np.where(sp > VENTED_KPA, sp, np.nan), al.cycles["repeat"].to_numpy() % 3]
     cross_validate(none_fit, ctx, y, sigma, groups)
     if any(fams[f].family.observable == "peak_force_n" for f in best.families):
         cross_validate(best, ctx, y, sigma, groups)
@@ -360,6 +371,12 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
         ok = False
         choice.reasons.append(f"after {best.label} consecutive cycles still deviate together ({serial:.1f} sigma, "
                               "lag 1 in run order): a disturbance that changes from cycle to cycle, not in the list")
+    alternation = abs(alternation_z(al.cycles, y - best.prediction))
+    if ok and alternation >= SERIAL_Z:
+        ok = False
+        choice.reasons.append(f"after {best.label} every other cycle in run order still holds differently "
+                              f"({alternation:.1f} sigma): two bags or load cells used in turn, or a back-and-forth "
+                              "in the rig, not in the list")
     choice.trend_z = trend_z(al, y - best.prediction, sigma)
     structured = choice.structure_z >= STRUCTURE_Z or choice.trend_z >= TREND_Z
     if ok and len(ranked) > 1:

@@ -59,6 +59,7 @@ class TrialResult:
     seconds: float
     params: dict[str, float] = field(default_factory=dict)
     strengths: list[float] = field(default_factory=list)
+    caveats: list[str] = field(default_factory=list)
     error: str = ""
 
 
@@ -189,6 +190,7 @@ def evaluate(case: Case, with_gp: bool = True) -> TrialResult:
         chi2_before=float(doc["fit"]["before"]["chi2"]), chi2_after=float(doc["fit"]["after"]["chi2"]),
         loso_rmse_n=loso, loso_gp_rmse_n=loso_gp, extrap_rmse_n=ext, extrap_gp_rmse_n=ext_gp,
         reconcile_s=t1 - t0, seconds=time.perf_counter() - t0, params=case.params, strengths=case.strengths,
+        caveats=list(dg.choice.caveats),
     )
 
 
@@ -342,6 +344,14 @@ def _figure(summary: dict[str, Any], path: Path, title: str) -> Path:
     return path
 
 
+def _one_blas_thread() -> None:
+    """Worker start: one BLAS thread per process (several workers each spinning threads over the same cores slow
+    every one of them)."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+
+
 def reconcile_bench(trials: int, seed: int, out_dir: str | Path, workers: int = 2, generator: str = "independent",
                     progress: bool = True) -> dict[str, Any]:
     """Run `trials` blind cases in `workers` processes; write bench.json and confusion.png under out_dir."""
@@ -354,7 +364,7 @@ def reconcile_bench(trials: int, seed: int, out_dir: str | Path, workers: int = 
                dynamic_ncols=True)
     results: list[TrialResult] = []
     if workers > 1:
-        with ProcessPoolExecutor(max_workers=workers) as ex:
+        with ProcessPoolExecutor(max_workers=workers, initializer=_one_blas_thread) as ex:
             for r in ex.map(run_trial, [generator] * trials, range(trials), [seed] * trials, chunksize=4):
                 results.append(r)
                 bar.update(1)
