@@ -29,7 +29,13 @@ class PeakResult:
 
 
 def _robust_sigma_from_diffs(x: NDArray[np.float64]) -> float:
-    """Noise sigma from first differences (insensitive to slow drift and offsets), via the MAD."""
+    """Noise sigma from first differences (insensitive to slow drift and offsets), via the MAD.
+
+    Differences are taken between load-cell conversions: a sample repeating the previous one is the ADC's held
+    reading (sampled faster than it converts), and counting those zeros would read the noise as none."""
+    if x.size < 3:
+        return 0.0
+    x = x[np.concatenate(([True], np.diff(x) != 0))]
     if x.size < 3:
         return 0.0
     d = np.diff(x)

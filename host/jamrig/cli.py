@@ -269,20 +269,26 @@ def _cmd_demo(a: argparse.Namespace) -> int:
 def _cmd_dem(a: argparse.Namespace) -> int:
     from jamrig.dem import run_dem
     from jamrig.dem.run import LiggghtsError
+    from jamrig.dem.slurm import SlurmOptions
 
     if a.write_deck:
         from jamrig.dem.jobs import SCRIPT, write_jobs
+        from jamrig.dem.slurm import RATE_PER_RANK, core_hours
 
-        jobs = write_jobs(a.campaign, a.write_deck, scale=a.scale, seeds=a.seeds, np=a.np)
+        jobs, steps = write_jobs(a.campaign, a.write_deck, scale=a.scale, seeds=a.seeds, np=a.np)
         n_settle = sum(j.kind == "settle" for j in jobs)
+        lo, hi = core_hours(steps)
         print(f"wrote {n_settle} settle and {len(jobs) - n_settle} pressure decks under {a.write_deck} (nothing run); "
-              f"run them in order with {Path(a.write_deck) / SCRIPT}")
+              f"run them in order with {Path(a.write_deck) / SCRIPT}\n{steps:.3g} particle steps in all: {lo:.3g}-"
+              f"{hi:.3g} core-hours at {RATE_PER_RANK[0]:.0e}-{RATE_PER_RANK[1]:.0e} particle-steps/s per rank")
         return 0
     if not a.out:
         print("jamrig dem: give --out FILE.h5 (or --write-deck DIR to write the decks only)", file=sys.stderr)
         return 2
     try:
-        out = run_dem(a.campaign, a.out, scale=a.scale, np=a.np, seeds=a.seeds, progress=not a.quiet)
+        opts = SlurmOptions(partition=a.partition, ranks=a.np, time_limit=a.time_limit, account=a.account)
+        out = run_dem(a.campaign, a.out, scale=a.scale, np=a.np, seeds=a.seeds, progress=not a.quiet,
+                      workdir=a.jobs_dir, executor=a.executor, slurm_options=opts)
     except LiggghtsError as exc:
         print(f"jamrig dem: LIGGGHTS failed: {exc}", file=sys.stderr)
         return 1
@@ -412,6 +418,16 @@ def build_parser() -> argparse.ArgumentParser:
     dm.add_argument("--np", type=int, default=1, help="MPI ranks (mpirun -np N)")
     dm.add_argument("--seeds", type=int, default=None, help="insertion seeds per setpoint (default 3 ci, 5 paper)")
     dm.add_argument("--quiet", action="store_true", help="no progress output")
+    dm.add_argument("--executor", choices=["local", "slurm"], default="local",
+                    help="local: every job here, one after another (default); slurm: the jobs as sbatch job arrays "
+                         "(settle, then pressure after it), resumable: finished jobs are not run again")
+    dm.add_argument("--jobs-dir", metavar="DIR", default=None,
+                    help="keep the jobs' decks and LIGGGHTS outputs in DIR (default: a temporary folder for local, "
+                         "OUT.jobs for slurm, which must be on a file system the compute nodes share)")
+    dm.add_argument("--partition", default=None, help="slurm: partition to submit to (default: the cluster's)")
+    dm.add_argument("--time-limit", default="01:00:00",
+                    help="slurm: time limit of one job (Slurm's forms: MM, HH:MM:SS, D-HH:MM:SS; default 01:00:00)")
+    dm.add_argument("--account", default=None, help="slurm: account to charge the jobs to")
     dm.set_defaults(func=_cmd_dem)
 
     g = sub.add_parser("gui", help="live view: operate the rig and watch the campaign (Qt window)",

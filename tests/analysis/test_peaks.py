@@ -53,3 +53,20 @@ def test_noise_estimate_ignores_drift():
 def test_no_lift_phase_is_an_error():
     with pytest.raises(ValueError, match="phase-6"):
         extract_peak(np.arange(5.0), np.zeros(5), np.zeros(5), np.full(5, 3))
+
+
+def test_noise_of_a_load_cell_read_faster_than_it_converts():
+    # 200 Hz samples of an 80 Hz converter: each conversion is held for 2-3 samples, so most sample-to-sample
+    # differences are zero; the noise is that of the conversions, not none
+    rng = np.random.default_rng(6)
+    cyc = simple_cycle(40.0, 1, peak_n=3.0, rng=rng, noise_n=0.02, rate_hz=200.0)
+    t = cyc["t_s"].to_numpy()
+    conv = np.floor(t * 80.0)
+    f = cyc["force_n"].to_numpy()
+    first = np.concatenate(([0], np.flatnonzero(np.diff(conv)) + 1))
+    held = f[first][np.searchsorted(first, np.arange(f.size), side="right") - 1]
+    assert np.mean(np.diff(held) == 0) > 0.4
+    cyc["force_n"] = held
+    r = extract_peak(*_arrays(cyc))
+    assert abs(r.noise_n - 0.02) < 0.008
+    assert estimate_noise_n(held, cyc["phase"].to_numpy()) == r.noise_n

@@ -129,8 +129,8 @@ def score(fit: ModelFit, fams: dict[str, FamilyFit], ctx: ModelContext) -> float
         ff = fams.get(name)
         if ff is not None:
             s -= min(ff.evidence_z, EVIDENCE_Z_CAP) ** 2
-        if name == "rate_dependence" and len(fit.terms) == 1 and ctx.lift_speed_z >= 5.0:
-            s -= RATE_PRIOR  # breaks a tie between rate and a gain-like effect; a second effect must earn its BIC
+        if name == "rate_dependence" and ctx.lift_speed_z >= 5.0:
+            s -= RATE_PRIOR  # the lift speeds differ: a force that depends on speed is expected (alone or in a pair)
     return s
 
 

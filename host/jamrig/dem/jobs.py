@@ -66,9 +66,10 @@ def write_job(root: Path, model: DemModel, job: Job) -> tuple[Path, str]:
 
 
 def write_jobs(campaign_path: str | Path, out_dir: str | Path, scale: str = "ci", seeds: int | None = None,
-               np: int = 1) -> list[Job]:
+               np: int = 1) -> tuple[list[Job], int]:
     """Writes every job's deck and meshes under out_dir and `run_all.sh` (mpirun -np `np`); runs nothing.
-    Refuses a folder that already holds files (nothing is overwritten)."""
+    Refuses a folder that already holds files (nothing is overwritten). Returns the jobs and the campaign's
+    particle steps."""
     if np < 1:
         raise ValueError(f"--np {np}: must be at least 1")
     campaign = load_campaign(campaign_path)
@@ -91,4 +92,4 @@ def write_jobs(campaign_path: str | Path, out_dir: str | Path, scale: str = "ci"
     script = root / SCRIPT
     script.write_text("\n".join(lines) + "\n")
     script.chmod(0o755)
-    return jobs
+    return jobs, model.particle_steps

@@ -7,15 +7,16 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from tqdm import tqdm
 
-from jamrig.campaign.config import load_campaign
-from jamrig.dem.deck import build_model, mesh_texts
-from jamrig.dem.jobs import DECK, HISTORY, plan_jobs, write_job
-from jamrig.dem.parse import parse_history
+from jamrig.campaign.config import Campaign, load_campaign
+from jamrig.dem import slurm
+from jamrig.dem.deck import DemModel, build_model, mesh_texts
+from jamrig.dem.jobs import DECK, HISTORY, Job, job_deck, plan_jobs, write_job
+from jamrig.dem.parse import History, LogSummary, parse_history, parse_log
 from jamrig.dem.record import (
     CycleRun,
     DemRecordingWriter,
@@ -24,8 +25,9 @@ from jamrig.dem.record import (
     write_cycle,
     write_settle_provenance,
 )
-from jamrig.dem.run import LOG, LiggghtsRun, run_liggghts
+from jamrig.dem.run import LOG, SCREEN, LiggghtsError, run_liggghts
 from jamrig.dem.scale import get_scale
+from jamrig.dem.slurm import SlurmOptions
 
 
 @dataclass
@@ -51,17 +53,127 @@ class _Progress:
             print(f"dem: {label}", file=sys.stderr, flush=True)
 
 
-def _log_text(run: LiggghtsRun) -> str:
-    path = run.workdir / LOG
-    return path.read_text(errors="replace") if path.exists() else run.screen_text
+def _log_text(folder: Path) -> str:
+    log, screen = folder / LOG, folder / SCREEN
+    if log.exists():
+        return log.read_text(errors="replace")
+    return screen.read_text(errors="replace") if screen.exists() else ""
+
+
+@dataclass
+class _Done:
+    """A finished job as its folder holds it (however it was run)."""
+
+    folder: Path
+    log: LogSummary
+    wall_s: float
+    history_text: str
+
+    @classmethod
+    def read(cls, folder: Path, wall_s: float) -> _Done:
+        screen = folder / SCREEN
+        log = parse_log(screen.read_text(errors="replace") if screen.exists() else "")
+        if log.errors:
+            raise LiggghtsError(f"LIGGGHTS failed in {folder}: {'; '.join(log.errors)}")
+        return cls(folder, log, wall_s, (folder / HISTORY).read_text())
+
+
+@dataclass
+class _Gather:
+    """Writes finished jobs into the recording in plan order (the recording opens with the first settle)."""
+
+    out: Path
+    campaign: Campaign
+    model: DemModel
+    plan: list[dict]
+    writer: DemRecordingWriter | None = None
+    particle_steps: int = 0
+    loop_s: float = 0.0
+    settled: dict[str, History] = field(default_factory=dict)
+
+    def settle(self, job: Job, deck: str, done: _Done) -> None:
+        self.particle_steps += done.log.particle_steps
+        self.loop_s += done.log.loop_s
+        if done.log.inserted != self.model.bed.n_beads:
+            raise ValueError(f"{done.folder}: LIGGGHTS inserted {done.log.inserted} of {self.model.bed.n_beads} "
+                             "beads")
+        self.settled[job.folder] = parse_history(done.history_text, str(done.folder / HISTORY))
+        if self.writer is None:
+            self.writer = open_recording(self.out, self.campaign, self.model, self.plan, done.log.version,
+                                         mesh_texts(self.model))
+        write_settle_provenance(self.writer, job.seed_index, job.insertion_seed, deck, _log_text(done.folder),
+                                done.history_text, done.wall_s)
+
+    def pressure(self, job: Job, deck: str, done: _Done, started: str) -> float:
+        assert self.writer is not None and job.after is not None
+        self.particle_steps += done.log.particle_steps
+        self.loop_s += done.log.loop_s
+        cycle = write_cycle(self.writer, self.model, self.campaign, CycleRun(
+            plan_index=int(job.plan_index or 0), setpoint_kpa=float(job.setpoint_kpa or 0.0),
+            seed_index=job.seed_index, insertion_seed=job.insertion_seed, settle=self.settled[job.after],
+            pressure=parse_history(done.history_text, str(done.folder / HISTORY)), deck=deck,
+            log_text=_log_text(done.folder), history_text=done.history_text, started=started, wall_s=done.wall_s))
+        return float(cycle.peak_force_n)
+
+
+def _run_local(base: Path, jobs: list[Job], model: DemModel, np: int, prog: _Progress, gather: _Gather) -> None:
+    """Each job in order on this machine, written into the recording as it finishes."""
+    for sjob in (j for j in jobs if j.kind == "settle"):
+        k = sjob.seed_index
+        sdir, deck = write_job(base, model, sjob)
+        prog.bar.set_postfix_str(f"seed {k + 1}/{model.n_seeds}: insert, settle, cube in")
+        srun = run_liggghts(sdir, DECK, np, HISTORY, prog.step_cb(0))
+        gather.settle(sjob, deck, _Done.read(sdir, srun.wall_s))
+        prog.finish_run(model.steps.settle_run, f"seed {k + 1} settled in {srun.wall_s:.1f} s")
+        for pjob in (j for j in jobs if j.kind == "pressure" and j.after == sjob.folder):
+            sp = float(pjob.setpoint_kpa or 0.0)
+            pdir, pdeck = write_job(base, model, pjob)
+            prog.bar.set_postfix_str(f"{sp:g} kPa seed {k + 1}")
+            started = now_iso()
+            prun = run_liggghts(pdir, DECK, np, HISTORY, prog.step_cb(model.steps.settle_run))
+            peak = gather.pressure(pjob, pdeck, _Done.read(pdir, prun.wall_s), started)
+            prog.finish_run(model.steps.pressure_run, f"{sp:g} kPa seed {k + 1}: peak {peak:.2f} N "
+                            f"({prun.wall_s:.1f} s)")
+
+
+def _run_slurm(base: Path, jobs: list[Job], model: DemModel, opts: SlurmOptions, prog: _Progress,
+               gather: _Gather, name: str) -> list[str]:
+    """Every unfinished job submitted as Slurm job arrays and waited for; then all gathered in plan order."""
+    decks = {}
+    for job in jobs:
+        if slurm.finished(base / job.folder):
+            decks[job.folder] = job_deck(model, job)  # finished: its folder is left as it ran
+        else:
+            decks[job.folder] = write_job(base, model, job)[1]
+    total = len(jobs)
+
+    def poll(done: int, todo: int) -> None:
+        prog.bar.set_postfix_str(f"Slurm: {total - todo + done}/{total} jobs finished")
+        prog.bar.refresh()
+
+    ids = slurm.run_jobs(base, jobs, opts, name, on_poll=poll)
+    for job in jobs:
+        done = _Done.read(base / job.folder, slurm.job_wall_s(base / job.folder))
+        if job.kind == "settle":
+            gather.settle(job, decks[job.folder], done)
+            prog.finish_run(model.steps.settle_run, f"seed {job.seed_index + 1} settled")
+        else:
+            peak = gather.pressure(job, decks[job.folder], done, now_iso())
+            prog.finish_run(model.steps.pressure_run, f"{job.setpoint_kpa:g} kPa seed {job.seed_index + 1}: "
+                            f"peak {peak:.2f} N")
+    return ids
 
 
 def run_dem(campaign_path: str | Path, out: str | Path, scale: str = "ci", np: int = 1, seeds: int | None = None,
-            progress: bool = True, workdir: str | Path | None = None) -> Path:
+            progress: bool = True, workdir: str | Path | None = None, executor: str = "local",
+            slurm_options: SlurmOptions | None = None) -> Path:
     """Runs the DEM campaign and writes the recording `out`; returns its path.
 
     `seeds` insertion patterns per setpoint (default: the scale's), `np` MPI ranks per LIGGGHTS run,
-    `workdir` keeps the decks and LIGGGHTS outputs there (default: a temporary folder, removed after).
+    `workdir` keeps the decks and LIGGGHTS outputs there (default: a temporary folder, removed after, for the
+    local executor; `OUT.jobs` beside the recording for Slurm, which needs them on a shared file system and
+    resumes from them: finished jobs are not run again). `executor` is `local` (one job after another here) or
+    `slurm` (job arrays, `slurm_options`).
     Raises CampaignError, UnstableTimestepError, LiggghtsError or FileExistsError before writing anything
     wrong; a recording interrupted by a failing run ends `interrupted: ...` with the cycles done so far.
     """
@@ -70,12 +182,19 @@ def run_dem(campaign_path: str | Path, out: str | Path, scale: str = "ci", np: i
         raise ValueError(f"--np {np}: must be at least 1")
     if seeds is not None and seeds < 1:
         raise ValueError(f"--seeds {seeds}: must be at least 1")
+    if executor not in ("local", "slurm"):
+        raise ValueError(f"--executor {executor!r}: local or slurm")
     model = build_model(campaign, get_scale(scale), seeds)
     out = Path(out)
     if out.exists():
         raise FileExistsError(f"{out} exists; choose another --out")
     out.parent.mkdir(parents=True, exist_ok=True)
-    base = Path(workdir) if workdir is not None else Path(tempfile.mkdtemp(prefix="jamrig-dem-"))
+    if workdir is not None:
+        base = Path(workdir)
+    elif executor == "slurm":
+        base = out.with_name(out.name + ".jobs")
+    else:
+        base = Path(tempfile.mkdtemp(prefix="jamrig-dem-"))
     base.mkdir(parents=True, exist_ok=True)
     jobs = plan_jobs(model)
     plan = [{"index": j.plan_index, "setpoint_kpa": j.setpoint_kpa, "repeat": j.seed_index + 1}
@@ -87,62 +206,53 @@ def run_dem(campaign_path: str | Path, out: str | Path, scale: str = "ci", np: i
                desc=f"dem {model.scale}", bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}<{remaining}] "
                "{postfix}")
     prog = _Progress(bar, lines=progress and not on_tty)
+    opts = slurm_options or SlurmOptions(ranks=np)
     if progress:
         for line in model.notes:
             print(f"dem: {line}", file=sys.stderr)
-    writer: DemRecordingWriter | None = None
+        if executor == "slurm":
+            todo = sum(not slurm.finished(base / j.folder) for j in jobs)
+            lo, hi = slurm.core_hours(model.particle_steps)
+            print(f"dem: Slurm, {slurm.environment_note()}: {todo} of {len(jobs)} jobs to run in {base} "
+                  f"({opts.ranks} rank(s) each, time limit {opts.time_limit}"
+                  f"{', partition ' + opts.partition if opts.partition else ''}); the whole campaign is "
+                  f"{model.particle_steps:.3g} particle steps, {lo:.3g}-{hi:.3g} core-hours at "
+                  f"{slurm.RATE_PER_RANK[0]:.0e}-{slurm.RATE_PER_RANK[1]:.0e} particle-steps/s per rank",
+                  file=sys.stderr)
+    gather = _Gather(out, campaign, model, plan)
     t_start = time.monotonic()
-    particle_steps = 0
-    loop_s = 0.0
+    slurm_ids: list[str] = []
     try:
-        for sjob in (j for j in jobs if j.kind == "settle"):
-            k, seed = sjob.seed_index, sjob.insertion_seed
-            sdir, deck = write_job(base, model, sjob)
-            bar.set_postfix_str(f"seed {k + 1}/{model.n_seeds}: insert, settle, cube in")
-            srun = run_liggghts(sdir, DECK, np, HISTORY, prog.step_cb(0))
-            particle_steps += srun.log.particle_steps
-            loop_s += srun.log.loop_s
-            settle_text = (sdir / HISTORY).read_text()
-            settle = parse_history(settle_text, str(sdir / HISTORY))
-            if srun.log.inserted != model.bed.n_beads:
-                raise ValueError(f"{sdir}: LIGGGHTS inserted {srun.log.inserted} of {model.bed.n_beads} beads")
-            prog.finish_run(model.steps.settle_run, f"seed {k + 1} settled in {srun.wall_s:.1f} s")
-            if writer is None:
-                writer = open_recording(out, campaign, model, plan, srun.log.version, mesh_texts(model))
-            write_settle_provenance(writer, k, seed, deck, _log_text(srun), settle_text, srun.wall_s)
-            for pjob in (j for j in jobs if j.kind == "pressure" and j.after == sjob.folder):
-                sp = float(pjob.setpoint_kpa or 0.0)
-                pdir, pdeck = write_job(base, model, pjob)
-                bar.set_postfix_str(f"{sp:g} kPa seed {k + 1}")
-                started = now_iso()
-                prun = run_liggghts(pdir, DECK, np, HISTORY, prog.step_cb(model.steps.settle_run))
-                particle_steps += prun.log.particle_steps
-                loop_s += prun.log.loop_s
-                htext = (pdir / HISTORY).read_text()
-                cycle = write_cycle(writer, model, campaign, CycleRun(
-                    plan_index=int(pjob.plan_index or 0), setpoint_kpa=sp, seed_index=k, insertion_seed=seed,
-                    settle=settle, pressure=parse_history(htext, str(pdir / HISTORY)), deck=pdeck,
-                    log_text=_log_text(prun), history_text=htext, started=started, wall_s=prun.wall_s))
-                prog.finish_run(model.steps.pressure_run,
-                                f"{sp:g} kPa seed {k + 1}: peak {cycle.peak_force_n:.2f} N ({prun.wall_s:.1f} s)")
+        if executor == "slurm":
+            slurm_ids = _run_slurm(base, jobs, model, opts, prog, gather, f"jamrig-{_slug(campaign.name)}")
+        else:
+            _run_local(base, jobs, model, np, prog, gather)
     except BaseException as exc:
         bar.close()
-        if writer is not None:
+        if gather.writer is not None:
             reason = "aborted" if isinstance(exc, KeyboardInterrupt) else f"interrupted: {type(exc).__name__}: {exc}"
-            writer.finish(reason.splitlines()[0][:300], run_events=[{"kind": "end", "time": now_iso(),
-                                                                     "ended": reason[:2000]}])
+            gather.writer.finish(reason.splitlines()[0][:300], run_events=[
+                {"kind": "end", "time": now_iso(), "ended": reason[:2000]}])
         raise
     bar.close()
     wall = time.monotonic() - t_start
+    writer = gather.writer
     assert writer is not None
-    rate = particle_steps / loop_s if loop_s > 0 else float("nan")
-    writer.add_text("dem", {}, {"wall_s": wall, "liggghts_loop_s": loop_s, "particle_steps": particle_steps,
-                                "particle_steps_per_s": rate, "ranks": np})
+    rate = gather.particle_steps / gather.loop_s if gather.loop_s > 0 else float("nan")
+    ranks = opts.ranks if executor == "slurm" else np
+    writer.add_text("dem", {}, {"wall_s": wall, "liggghts_loop_s": gather.loop_s,
+                                "particle_steps": gather.particle_steps, "particle_steps_per_s": rate,
+                                "ranks": ranks, "executor": executor, "slurm_jobs": ",".join(slurm_ids),
+                                "jobs_dir": str(base) if workdir is not None or executor == "slurm" else ""})
     writer.finish("complete", run_events=[{"kind": "end", "time": now_iso(), "ended": "complete",
                                            "wall_s": round(wall, 3), "particle_steps_per_s": round(rate)}])
     if progress:
-        print(f"dem: {len(plan)} cycles in {wall:.1f} s wall, {particle_steps:.3g} particle steps at "
-              f"{rate:.3g} particle-steps/s on {np} rank(s); recording {out}", file=sys.stderr)
-    if workdir is None:
+        print(f"dem: {len(plan)} cycles in {wall:.1f} s wall, {gather.particle_steps:.3g} particle steps at "
+              f"{rate:.3g} particle-steps/s on {ranks} rank(s) ({executor}); recording {out}", file=sys.stderr)
+    if workdir is None and executor == "local":
         shutil.rmtree(base, ignore_errors=True)
     return out
+
+
+def _slug(name: str) -> str:
+    return "".join(ch if ch.isalnum() else "-" for ch in name.lower()).strip("-")[:40] or "campaign"
