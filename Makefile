@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 BUILD := build
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: setup demo test lint generate check-generated pytest fuzz bench soak docs clean
+.PHONY: setup demo test lint generate check-generated pytest fuzz bench soak dem-loop docs clean
 
 setup:
 	@.ci/setup
@@ -38,6 +38,20 @@ demo: setup
 
 bench: setup
 	$(VENV)/bin/jamrig bench --out $(BUILD)
+
+# The DEM loop for every effect the DEM deck can apply: a "recording" made by the DEM with the effect concealed,
+# reconciled against the plain DEM, then resimulated with the named effect inside (ci scale, a few minutes each).
+DEM_LOOP := $(BUILD)/dem-loop
+DEM_LOOP_EFFECTS := jamming_threshold:threshold_kpa=30 pressure_offset:offset_kpa=12 pressure_leak:leak_rate_per_s=20
+dem-loop: setup
+	@mkdir -p $(DEM_LOOP)
+	@test -f $(DEM_LOOP)/plain.h5 || $(VENV)/bin/jamrig dem examples/dem-loop.toml --out $(DEM_LOOP)/plain.h5 --quiet
+	@for e in $(DEM_LOOP_EFFECTS); do n=$${e%%:*}; rm -rf $(DEM_LOOP)/$$n; mkdir -p $(DEM_LOOP)/$$n; \
+	  echo "dem-loop: $$e"; \
+	  $(VENV)/bin/jamrig dem examples/dem-loop.toml --out $(DEM_LOOP)/$$n/real.h5 --effect $$e --quiet && \
+	  { $(VENV)/bin/jamrig reconcile --sim $(DEM_LOOP)/plain.h5 --real $(DEM_LOOP)/$$n/real.h5 \
+	    --out $(DEM_LOOP)/$$n/reconcile --resimulate 2>&1 | grep -v "^dem: "; } | tee $(DEM_LOOP)/$$n/report.txt; \
+	  done; echo "dem-loop: reports in $(DEM_LOOP)/*/report.txt and $(DEM_LOOP)/*/reconcile/resimulate.json"
 
 # Whole smoke campaigns through a man in the middle that corrupts, drops and duplicates bytes (tests/robustness).
 soak: setup

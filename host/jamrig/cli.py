@@ -14,6 +14,7 @@ if TYPE_CHECKING:
     import pandas as pd
 
     from jamrig.campaign import Campaign, PlannedCycle
+    from jamrig.dem.effects import DemEffect
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
@@ -231,6 +232,17 @@ def _cmd_reconcile(a: argparse.Namespace) -> int:
         bar.close()
     for line in verdict_lines(report):
         print(line)
+    if a.resimulate:
+        from jamrig.dem.resimulate import lines, resimulate
+        from jamrig.dem.run import LiggghtsError
+
+        try:
+            doc = resimulate(Path(a.sim), Path(a.real), Path(a.out), report.doc)
+        except LiggghtsError as exc:
+            print(f"jamrig reconcile --resimulate: LIGGGHTS failed: {exc}", file=sys.stderr)
+            return 1
+        for line in lines(doc):
+            print(line)
     return 0
 
 
@@ -266,6 +278,15 @@ def _cmd_demo(a: argparse.Namespace) -> int:
     return demo(Path(a.out))
 
 
+def _dem_effects(a: argparse.Namespace) -> list[DemEffect]:
+    from jamrig.dem.effects import effects_from_report, parse_effect
+
+    effects = [parse_effect(t) for t in a.effect or []]
+    if a.effects_from:
+        effects += effects_from_report(a.effects_from)
+    return effects
+
+
 def _cmd_dem(a: argparse.Namespace) -> int:
     from jamrig.dem import run_dem
     from jamrig.dem.run import LiggghtsError
@@ -275,7 +296,8 @@ def _cmd_dem(a: argparse.Namespace) -> int:
         from jamrig.dem.jobs import SCRIPT, write_jobs
         from jamrig.dem.slurm import RATE_PER_RANK, core_hours
 
-        jobs, steps = write_jobs(a.campaign, a.write_deck, scale=a.scale, seeds=a.seeds, np=a.np)
+        jobs, steps = write_jobs(a.campaign, a.write_deck, scale=a.scale, seeds=a.seeds, np=a.np,
+                                 effects=_dem_effects(a))
         n_settle = sum(j.kind == "settle" for j in jobs)
         lo, hi = core_hours(steps)
         print(f"wrote {n_settle} settle and {len(jobs) - n_settle} pressure decks under {a.write_deck} (nothing run); "
@@ -288,7 +310,7 @@ def _cmd_dem(a: argparse.Namespace) -> int:
     try:
         opts = SlurmOptions(partition=a.partition, ranks=a.np, time_limit=a.time_limit, account=a.account)
         out = run_dem(a.campaign, a.out, scale=a.scale, np=a.np, seeds=a.seeds, progress=not a.quiet,
-                      workdir=a.jobs_dir, executor=a.executor, slurm_options=opts)
+                      workdir=a.jobs_dir, executor=a.executor, slurm_options=opts, effects=_dem_effects(a))
     except LiggghtsError as exc:
         print(f"jamrig dem: LIGGGHTS failed: {exc}", file=sys.stderr)
         return 1
@@ -391,6 +413,10 @@ def build_parser() -> argparse.ArgumentParser:
     rc.add_argument("--sim", required=True, help="simulation: recording .h5, trace CSV or summary CSV")
     rc.add_argument("--real", required=True, help="measurement: recording .h5, trace CSV or summary CSV")
     rc.add_argument("--out", required=True, help="output folder for report.json, report.md and figures")
+    rc.add_argument("--resimulate", action="store_true",
+                    help="--sim a `jamrig dem` recording: run that DEM again with the named effects and their "
+                         "fitted parameters inside, reconcile it against the same recording, and compare plain "
+                         "DEM, DEM + analytic correction and DEM with the physics (OUT/resimulate.json)")
     rc.set_defaults(func=_cmd_reconcile)
 
     rb = sub.add_parser("reconcile-bench", help="score reconcile on blind cases with hidden effects")
@@ -424,6 +450,12 @@ def build_parser() -> argparse.ArgumentParser:
     dm.add_argument("--jobs-dir", metavar="DIR", default=None,
                     help="keep the jobs' decks and LIGGGHTS outputs in DIR (default: a temporary folder for local, "
                          "OUT.jobs for slurm, which must be on a file system the compute nodes share)")
+    dm.add_argument("--effect", action="append", metavar="NAME:param=value,...",
+                    help="put a reconcile effect into the DEM's pressure runs (repeatable): "
+                         "pressure_offset:offset_kpa=V, jamming_threshold:threshold_kpa=V, "
+                         "pressure_leak:leak_rate_per_s=V")
+    dm.add_argument("--effects-from", metavar="REPORT.json",
+                    help="put the effects a reconcile report named, with their fitted parameters, into the DEM")
     dm.add_argument("--partition", default=None, help="slurm: partition to submit to (default: the cluster's)")
     dm.add_argument("--time-limit", default="01:00:00",
                     help="slurm: time limit of one job (Slurm's forms: MM, HH:MM:SS, D-HH:MM:SS; default 01:00:00)")

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 from jamrig.campaign.config import Campaign
 from jamrig.dem.bed import BedPlan, plan_bed
+from jamrig.dem.effects import DemEffect, applied_kpa, leak_rate_per_s
 from jamrig.dem.mesh import bottom_triangles, cube_triangles, plate_triangles, stl_text
 from jamrig.dem.scale import (
     GRAVITY_M_S2,
@@ -130,6 +131,7 @@ class DemModel:
     n_seeds: int
     timestep_check: TimestepCheck
     notes: list[str] = field(default_factory=list)
+    effects: tuple[DemEffect, ...] = ()  # named physics switched on in the pressure runs (effects.py)
 
     @property
     def radius_m(self) -> float:
@@ -241,7 +243,7 @@ def _with_top(r: WallForceRegion, top: str) -> WallForceRegion:
 
 
 def build_model(campaign: Campaign, scale: DemScale, seeds: int | None = None,
-                insert_depth_m: float | None = None) -> DemModel:
+                insert_depth_m: float | None = None, effects: tuple[DemEffect, ...] = ()) -> DemModel:
     """The DEM model of a campaign at a scale; checks the bed and the time step (raises when unstable)."""
     rig = campaign.rig
     rig_radius = rig.grain_diameter_mm / 2000.0
@@ -283,6 +285,7 @@ def build_model(campaign: Campaign, scale: DemScale, seeds: int | None = None,
         insert_speed_m_s=v0, insert_height_m=insert_height, steps=steps, print_every_steps=scale.print_every_steps,
         setpoints_kpa=tuple(campaign.pressures.setpoints_kpa),
         n_seeds=scale.default_seeds if seeds is None else seeds, timestep_check=check, notes=notes,
+        effects=tuple(effects),
     )
 
 
@@ -396,14 +399,27 @@ def settle_deck(model: DemModel, seed_index: int, history: str = "history.txt",
     return "\n".join(lines) + "\n"
 
 
+def _leak_lines(model: DemModel, p_pa: float, out_step: int) -> list[str]:
+    """A leaking membrane: the pressure decays as exp(-rate t) from the start of the pull-out (the top plate's
+    servo keeps its target)."""
+    rate = leak_rate_per_s(list(model.effects))
+    if rate <= 0.0:
+        return []
+    return [f"variable P equal {p_pa:.9g}*exp(-{rate:.9g}*(step-{out_step})*{model.timestep_s:.9g})"]
+
+
 def pressure_deck(model: DemModel, setpoint_kpa: float, history: str = "history.txt",
                   restart: str = "settled.restart") -> str:
     """From the settled bed: apply `setpoint_kpa` (ramped), settle, move the cube out while printing its force."""
     s = model.steps
     r = model.radius_m
-    p_pa = setpoint_kpa * 1000.0
+    applied = applied_kpa(list(model.effects), setpoint_kpa)
+    p_pa = applied * 1000.0
     s0, ramp = s.settle_run, max(1, round(s.pressure * PRESSURE_RAMP_FRACTION))
-    lines = _header(model, f"pressure {setpoint_kpa:g} kPa, settle, cube out")
+    title = f"pressure {setpoint_kpa:g} kPa, settle, cube out"
+    if model.effects:
+        title += f" (effects {' '.join(e.label() for e in model.effects)}: membrane at {applied:g} kPa)"
+    lines = _header(model, title)
     lines += [
         f"read_restart {restart}",
         *_physics(model),
@@ -439,6 +455,7 @@ def pressure_deck(model: DemModel, setpoint_kpa: float, history: str = "history.
         *_output(model, history, plate=pressurised, first_phase=PHASE_PRESSURE),
         f"run {s.pressure}",
         f"variable phase equal {PHASE_CUBE_OUT}",
+        *(_leak_lines(model, p_pa, s0 + s.pressure) if pressurised else []),
         *(model.cavity_region().deck_lines("P") if pressurised else []),
         f"fix cube_out all move/mesh mesh cube linear 0 0 {-model.cube_out_speed_m_s:.9g}",
         f"run {s.cube_out}",

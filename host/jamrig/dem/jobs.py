@@ -7,11 +7,13 @@ or submit them by hand; `jamrig dem` runs the same decks itself.
 from __future__ import annotations
 
 import shlex
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from jamrig.campaign.config import load_campaign
 from jamrig.dem.deck import DemModel, build_model, insertion_seed, mesh_texts, pressure_deck, settle_deck
+from jamrig.dem.effects import DemEffect, check_combination
 from jamrig.dem.run import LOG
 from jamrig.dem.scale import get_scale
 
@@ -66,14 +68,15 @@ def write_job(root: Path, model: DemModel, job: Job) -> tuple[Path, str]:
 
 
 def write_jobs(campaign_path: str | Path, out_dir: str | Path, scale: str = "ci", seeds: int | None = None,
-               np: int = 1) -> tuple[list[Job], int]:
+               np: int = 1, effects: Sequence[DemEffect] = ()) -> tuple[list[Job], int]:
     """Writes every job's deck and meshes under out_dir and `run_all.sh` (mpirun -np `np`); runs nothing.
     Refuses a folder that already holds files (nothing is overwritten). Returns the jobs and the campaign's
     particle steps."""
     if np < 1:
         raise ValueError(f"--np {np}: must be at least 1")
     campaign = load_campaign(campaign_path)
-    model = build_model(campaign, get_scale(scale), seeds)
+    check_combination(list(effects))
+    model = build_model(campaign, get_scale(scale), seeds, effects=tuple(effects))
     root = Path(out_dir)
     if root.exists() and any(root.iterdir()):
         raise FileExistsError(f"{root} is not empty: choose a new folder for the decks")

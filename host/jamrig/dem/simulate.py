@@ -6,7 +6,7 @@ import shutil
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -15,6 +15,7 @@ from tqdm import tqdm
 from jamrig.campaign.config import Campaign, load_campaign
 from jamrig.dem import slurm
 from jamrig.dem.deck import DemModel, build_model, mesh_texts
+from jamrig.dem.effects import DemEffect, check_combination, provenance
 from jamrig.dem.jobs import DECK, HISTORY, Job, job_deck, plan_jobs, write_job
 from jamrig.dem.parse import History, LogSummary, parse_history, parse_log
 from jamrig.dem.record import (
@@ -166,14 +167,15 @@ def _run_slurm(base: Path, jobs: list[Job], model: DemModel, opts: SlurmOptions,
 
 def run_dem(campaign_path: str | Path, out: str | Path, scale: str = "ci", np: int = 1, seeds: int | None = None,
             progress: bool = True, workdir: str | Path | None = None, executor: str = "local",
-            slurm_options: SlurmOptions | None = None) -> Path:
+            slurm_options: SlurmOptions | None = None, effects: Sequence[DemEffect] = ()) -> Path:
     """Runs the DEM campaign and writes the recording `out`; returns its path.
 
     `seeds` insertion patterns per setpoint (default: the scale's), `np` MPI ranks per LIGGGHTS run,
     `workdir` keeps the decks and LIGGGHTS outputs there (default: a temporary folder, removed after, for the
     local executor; `OUT.jobs` beside the recording for Slurm, which needs them on a shared file system and
     resumes from them: finished jobs are not run again). `executor` is `local` (one job after another here) or
-    `slurm` (job arrays, `slurm_options`).
+    `slurm` (job arrays, `slurm_options`). `effects` switches named physics on in the pressure runs (effects.py),
+    recorded in the file (`/dem` attr `effects`).
     Raises CampaignError, UnstableTimestepError, LiggghtsError or FileExistsError before writing anything
     wrong; a recording interrupted by a failing run ends `interrupted: ...` with the cycles done so far.
     """
@@ -184,7 +186,8 @@ def run_dem(campaign_path: str | Path, out: str | Path, scale: str = "ci", np: i
         raise ValueError(f"--seeds {seeds}: must be at least 1")
     if executor not in ("local", "slurm"):
         raise ValueError(f"--executor {executor!r}: local or slurm")
-    model = build_model(campaign, get_scale(scale), seeds)
+    check_combination(list(effects))
+    model = build_model(campaign, get_scale(scale), seeds, effects=tuple(effects))
     out = Path(out)
     if out.exists():
         raise FileExistsError(f"{out} exists; choose another --out")
@@ -210,6 +213,8 @@ def run_dem(campaign_path: str | Path, out: str | Path, scale: str = "ci", np: i
     if progress:
         for line in model.notes:
             print(f"dem: {line}", file=sys.stderr)
+        for e in model.effects:
+            print(f"dem: effect {e.label()} in every pressure run", file=sys.stderr)
         if executor == "slurm":
             todo = sum(not slurm.finished(base / j.folder) for j in jobs)
             lo, hi = slurm.core_hours(model.particle_steps)
@@ -243,7 +248,8 @@ def run_dem(campaign_path: str | Path, out: str | Path, scale: str = "ci", np: i
     writer.add_text("dem", {}, {"wall_s": wall, "liggghts_loop_s": gather.loop_s,
                                 "particle_steps": gather.particle_steps, "particle_steps_per_s": rate,
                                 "ranks": ranks, "executor": executor, "slurm_jobs": ",".join(slurm_ids),
-                                "jobs_dir": str(base) if workdir is not None or executor == "slurm" else ""})
+                                "jobs_dir": str(base) if workdir is not None or executor == "slurm" else "",
+                                "effects": provenance(list(model.effects))})
     writer.finish("complete", run_events=[{"kind": "end", "time": now_iso(), "ended": "complete",
                                            "wall_s": round(wall, 3), "particle_steps_per_s": round(rate)}])
     if progress:
