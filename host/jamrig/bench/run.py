@@ -27,8 +27,22 @@ GROUPS = {
 }
 
 
+REFERENCE_LOOP = "sum(range(10**6))"
+
+
+def reference_speed() -> Figure:
+    """The machine's speed at a fixed Python loop (as `python3 -m timeit "sum(range(10**6))"`), measured first
+    in every run so that figures from different machines can be compared."""
+    import timeit
+
+    best = min(timeit.repeat(REFERENCE_LOOP, number=10, repeat=5)) / 10
+    return Figure("machine reference: Python sum(range(10**6))", best * 1000.0, "ms", "", None,
+                  note="best of 5 x 10 loops, as python3 -m timeit; lower is a faster machine")
+
+
 def run_all(out_dir: Path, only: list[str] | None = None) -> list[Figure]:
-    figures: list[Figure] = []
+    figures: list[Figure] = [reference_speed()]
+    print(f"bench: {figures[0].name}: {figures[0].value:.3g} ms", flush=True)
     failures: list[str] = []
     for module, what in GROUPS.items():
         short = module.rsplit(".", 1)[1]
