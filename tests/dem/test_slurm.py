@@ -167,3 +167,13 @@ def test_bad_slurm_options_are_refused_before_anything_is_submitted(tmp_path: Pa
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode != 0 and "--time-limit 'an hour'" in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "d.h5.jobs").exists()
+
+
+def test_a_jobs_folder_of_another_campaign_is_refused(slurm_env: dict[str, str], first_run: tuple[Path, Path],
+                                                      tmp_path: Path) -> None:
+    # the same folder with other physics: its finished jobs must not be gathered as if they were this run's
+    campaign, out = first_run
+    proc = _dem(slurm_env, campaign, tmp_path / "other.h5", "--jobs-dir", str(out.with_name(out.name + ".jobs")),
+                "--effect", "pressure_offset:offset_kpa=5")
+    assert proc.returncode != 0 and "holds another job" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "other.h5").exists()

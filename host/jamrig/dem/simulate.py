@@ -142,8 +142,13 @@ def _run_slurm(base: Path, jobs: list[Job], model: DemModel, opts: SlurmOptions,
     """Every unfinished job submitted as Slurm job arrays and waited for; then all gathered in plan order."""
     decks = {}
     for job in jobs:
+        deck = job_deck(model, job)
+        old = base / job.folder / DECK
+        if old.exists() and old.read_text() != deck:
+            raise FileExistsError(f"{old} holds another job (another campaign, scale, seeds or effects) than this "
+                                  "run would write: give another --jobs-dir (or --out) for this one")
         if slurm.finished(base / job.folder):
-            decks[job.folder] = job_deck(model, job)  # finished: its folder is left as it ran
+            decks[job.folder] = deck  # finished with this very deck: its folder is left as it ran
         else:
             decks[job.folder] = write_job(base, model, job)[1]
     total = len(jobs)
