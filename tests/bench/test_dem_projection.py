@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from jamrig.bench.dem_speed import serial_fraction, sweep_wall_s
+from jamrig.bench.dem_speed import serial_fraction, sweep_projection_s
 
 
 def test_serial_fraction_from_two_rates() -> None:
@@ -17,11 +17,11 @@ def test_serial_fraction_from_two_rates() -> None:
 def test_sweep_packs_independent_jobs_and_picks_the_ranks_per_job() -> None:
     stages = [(5, 1e9), (40, 3e9)]
     # perfectly parallel jobs: the sweep's core-seconds spread over every core
-    wall, r = sweep_wall_s(64, 1e6, 0.0, stages)
-    assert wall == pytest.approx((5 * 1e9 + 40 * 3e9) / 1e6 / 64) and r == 64
+    projected_s, r = sweep_projection_s(64, 1e6, 0.0, stages)
+    assert projected_s == pytest.approx((5 * 1e9 + 40 * 3e9) / 1e6 / 64) and r == 64
     # with a serial fraction of 1 more ranks never help: one rank per job, 40 jobs on 16 cores = 3 rounds
-    wall, r = sweep_wall_s(16, 1e6, 1.0, stages)
-    assert r == 1 and wall == pytest.approx(1 * 1e3 + math.ceil(40 / 16) * 3e3)
+    projected_s, r = sweep_projection_s(16, 1e6, 1.0, stages)
+    assert r == 1 and projected_s == pytest.approx(1 * 1e3 + math.ceil(40 / 16) * 3e3)
     # the shortest over the powers of two is no longer than one rank per job
     for f in (0.0, 0.1, 0.5):
-        assert sweep_wall_s(256, 1e6, f, stages)[0] <= sweep_wall_s(256, 1e6, 1.0, stages)[0] + 1e-9
+        assert sweep_projection_s(256, 1e6, f, stages)[0] <= sweep_projection_s(256, 1e6, 1.0, stages)[0] + 1e-9

@@ -8,21 +8,13 @@ import sys
 from pathlib import Path
 
 import pytest
+from dem_campaigns import dem_campaign
 
 from jamrig.dem.jobs import DECK, HISTORY, RESTART, SCRIPT
 from jamrig.dem.parse import parse_history
 from jamrig.dem.run import run_liggghts
 
-CAMPAIGN = """\
-name = "decks only"
-[rig]
-grain_type = "glass, matte"
-grain_diameter_mm = 2.5
-roughness_rms_um = 0.458
-[pressures]
-setpoints_kpa = [10.0, 60.0]
-repeats = 2
-"""
+CAMPAIGN = dem_campaign("decks only", (10.0, 60.0), 2)
 
 
 @pytest.fixture(scope="module")

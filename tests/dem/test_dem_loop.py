@@ -11,19 +11,11 @@ from pathlib import Path
 
 import h5py
 import pytest
+from dem_campaigns import dem_campaign
 
 from jamrig.dem.resimulate import RESIMULATED, RESULT, provenance_of
 
-CAMPAIGN = """\
-name = "dem loop"
-[rig]
-grain_type = "glass, matte"
-grain_diameter_mm = 2.5
-roughness_rms_um = 0.458
-[pressures]
-setpoints_kpa = [20.0, 60.0]
-repeats = 3
-"""
+CAMPAIGN = dem_campaign("dem loop", (20.0, 60.0), 3)
 THRESHOLD_KPA = 40.0
 
 

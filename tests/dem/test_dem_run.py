@@ -9,6 +9,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from dem_campaigns import dem_campaign
 
 from jamrig.cli import main
 from jamrig.dem import run_dem
@@ -16,16 +17,7 @@ from jamrig.recording import read_recording
 from jamrig_analysis.io import load
 from jamrig_analysis.reconcile import reconcile
 
-CAMPAIGN = """\
-name = "dem ci two setpoints"
-[rig]
-grain_type = "glass, matte"
-grain_diameter_mm = 2.5
-roughness_rms_um = 0.458
-[pressures]
-setpoints_kpa = [10.0, 60.0]
-repeats = 3
-"""
+CAMPAIGN = dem_campaign("dem ci two setpoints", (10.0, 60.0), 3)
 SEEDS = 3
 
 

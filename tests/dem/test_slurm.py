@@ -17,20 +17,12 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from dem_campaigns import dem_campaign
 
 from jamrig.dem.slurm import SLURM_DIR, STATUS
 from jamrig.recording import read_recording
 
-CAMPAIGN = """\
-name = "dem on slurm"
-[rig]
-grain_type = "glass, matte"
-grain_diameter_mm = 2.5
-roughness_rms_um = 0.458
-[pressures]
-setpoints_kpa = [10.0, 60.0]
-repeats = 2
-"""
+CAMPAIGN = dem_campaign("dem on slurm", (10.0, 60.0), 2)
 SEEDS = 2
 
 

@@ -60,7 +60,7 @@ def serial_fraction(rate_1: float, rate_2: float) -> float:
     return min(max(2.0 * rate_1 / rate_2 - 1.0, 0.0), 1.0)
 
 
-def sweep_wall_s(cores: int, rate_1: float, f: float, stages: list[tuple[int, float]]) -> tuple[float, int]:
+def sweep_projection_s(cores: int, rate_1: float, f: float, stages: list[tuple[int, float]]) -> tuple[float, int]:
     """(wall s, ranks per job) of stages of (jobs, particle steps per job) on `cores` cores, the shortest over
     ranks per job = powers of two <= cores."""
     best: tuple[float, int] | None = None
@@ -106,7 +106,7 @@ def projections(rate_1: float, rate_2: float) -> list[Figure]:
     f = serial_fraction(rate_1, rate_2)
     out = []
     for cores in PROJECT_CORES:
-        wall, r = sweep_wall_s(cores, rate_1, f, stages)
+        wall, r = sweep_projection_s(cores, rate_1, f, stages)
         out.append(Figure(f"DEM paper sweep projected wall time on {cores} cores", wall / 3600.0, "h", "", None,
                           note=f"{stages[0][0]} settle + {stages[1][0]} pressure jobs, {model.particle_steps:.3g} "
                                f"particle steps; best at {r} rank(s) per job; Amdahl serial fraction {f:.2f} from "
