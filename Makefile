@@ -40,15 +40,20 @@ bench: setup
 	$(VENV)/bin/jamrig bench --out $(BUILD)
 
 # The DEM loop for every effect the DEM deck can apply: a "recording" made by the DEM with the effect concealed,
-# reconciled against the plain DEM, then resimulated with the named effect inside (ci scale, a few minutes each).
+# reconciled against the plain DEM, then resimulated with the named effect inside (ci scale, five insertion seeds:
+# fewer leave the ci bed's seed scatter too wide to see the effects; a few minutes per DEM campaign).
 DEM_LOOP := $(BUILD)/dem-loop
-DEM_LOOP_EFFECTS := jamming_threshold:threshold_kpa=30 pressure_offset:offset_kpa=12 pressure_leak:leak_rate_per_s=20
+DEM_LOOP_SEEDS := 5
+DEM_LOOP_EFFECTS := jamming_threshold:threshold_kpa=50 pressure_offset:offset_kpa=15 pressure_leak:leak_rate_per_s=40 \
+  membrane_stretch:onset_kpa=10,loss_at_top=0.6 seal_suction:sealed_area_mm2=200 packing_history
 dem-loop: setup
 	@mkdir -p $(DEM_LOOP)
-	@test -f $(DEM_LOOP)/plain.h5 || $(VENV)/bin/jamrig dem examples/dem-loop.toml --out $(DEM_LOOP)/plain.h5 --quiet
+	@test -f $(DEM_LOOP)/plain.h5 || $(VENV)/bin/jamrig dem examples/dem-loop.toml --out $(DEM_LOOP)/plain.h5 \
+	  --seeds $(DEM_LOOP_SEEDS) --quiet
 	@for e in $(DEM_LOOP_EFFECTS); do n=$${e%%:*}; rm -rf $(DEM_LOOP)/$$n; mkdir -p $(DEM_LOOP)/$$n; \
 	  echo "dem-loop: $$e"; \
-	  $(VENV)/bin/jamrig dem examples/dem-loop.toml --out $(DEM_LOOP)/$$n/real.h5 --effect $$e --quiet && \
+	  $(VENV)/bin/jamrig dem examples/dem-loop.toml --out $(DEM_LOOP)/$$n/real.h5 --seeds $(DEM_LOOP_SEEDS) \
+	    --effect $$e --quiet && \
 	  { $(VENV)/bin/jamrig reconcile --sim $(DEM_LOOP)/plain.h5 --real $(DEM_LOOP)/$$n/real.h5 \
 	    --out $(DEM_LOOP)/$$n/reconcile --resimulate 2>&1 | grep -v "^dem: "; } | tee $(DEM_LOOP)/$$n/report.txt; \
 	  done; echo "dem-loop: reports in $(DEM_LOOP)/*/report.txt and $(DEM_LOOP)/*/reconcile/resimulate.json"

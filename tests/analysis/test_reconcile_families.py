@@ -146,6 +146,34 @@ def test_thin_data_answers_insufficient_data_never_none(tmp_path):
     assert loud.doc["verdict"] == "insufficient_data"
 
 
+def test_scatter_too_large_to_see_half_the_grip_answers_insufficient_data_not_none(tmp_path):
+    # a DEM at ci scale against a DEM: three seeds each scattering by a quarter of the grip, half the grip missing
+    # at one setpoint. No test detects it; "the simulation explains the recording" would be a claim the data cannot
+    # back, and the answer says how many repeats would
+    def half_lost_at_40(c, g):
+        return g * np.where(_sp(c) == 40, 0.5, 1.0)
+
+    unseen = 0
+    for seed in range(4):
+        rng = np.random.default_rng(seed)
+        sim = from_frames("sim", summary=summary_frame(peaks(plan(SPS, 3, rng), linear_law, rng, scatter_rel=0.25)))
+        real = from_frames("real", summary=summary_frame(peaks(plan(SPS, 3, rng), linear_law, rng, scatter_rel=0.25,
+                                                               modify=half_lost_at_40)))
+        rep = reconcile_data(sim, real, tmp_path / f"wide{seed}")
+        if rep.doc["mismatch"]["detected"]:
+            continue  # this draw's deficit was seen: a diagnosis, not a power question
+        assert rep.doc["verdict"] == "insufficient_data", rep.doc["effect"]["reasons"]
+        (need,) = rep.doc["effect"]["needs"]
+        assert "more repeats and seeds" in need and "(has 3)" in need
+        unseen += 1
+    assert unseen >= 1  # the fixed draws include ones the test cannot see
+    # the same campaign shape at a rig's scatter: nothing missing is "none", with the power to say so
+    rng = np.random.default_rng(11)
+    sim = from_frames("sim", summary=summary_frame(peaks(plan(SPS, 3, rng), linear_law, rng, scatter_rel=0.04)))
+    real = from_frames("real", summary=summary_frame(peaks(plan(SPS, 3, rng), linear_law, rng, scatter_rel=0.04)))
+    assert reconcile_data(sim, real, tmp_path / "narrow").doc["verdict"] == "none"
+
+
 def test_saturation_named_from_peaks_piling_up_at_the_limit(tmp_path):
     rng = np.random.default_rng(8)
     sim = _sim(linear_law, rng, with_traces=True)

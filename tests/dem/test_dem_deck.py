@@ -167,7 +167,9 @@ def test_contact_model_walls_and_meshes(ci_model) -> None:
     paper = build_model(load_campaign(MATTE), PAPER, seeds=1)
     paper_deck = settle_deck(paper, 0)
     assert "units si\nhard_particles yes\n" in paper_deck and "timestep 1.2e-07" in paper_deck
-    assert "coefficientFriction peratomtypepair 2 0.918896 0.4 0.4 0.4" in paper_deck  # mu from roughness
+    # mu from roughness; rows over beads, container, cube: the cube's friction is the container's without effects
+    assert "coefficientFriction peratomtypepair 3 0.918896 0.4 0.4 0.4 0.4 0.4 0.4 0.4 0.4" in paper_deck
+    assert "create_box 3 domain" in paper_deck and "cube.stl type 3" in paper_deck
     zero = pressure_deck(ci_model, 0.0)
     assert "servo" not in zero and "addforce" not in zero and "n_meshes 2 meshes bottom cube" in zero
 

@@ -169,3 +169,20 @@ def test_a_jobs_folder_of_another_campaign_is_refused(slurm_env: dict[str, str],
                 "--effect", "pressure_offset:offset_kpa=5")
     assert proc.returncode != 0 and "holds another job" in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "other.h5").exists()
+
+
+def test_cycles_on_a_reused_bed_run_as_one_array_per_place_in_the_sequence(slurm_env: dict[str, str],
+                                                                          tmp_path: Path) -> None:
+    # packing_history: each seed's second cycle reads its first cycle's bed, so it may only start after it
+    (tmp_path / "c.toml").write_text(CAMPAIGN)
+    out = tmp_path / "reused.h5"
+    proc = _dem(slurm_env, tmp_path / "c.toml", out, "--effect", "packing_history")
+    assert proc.returncode == 0, proc.stderr
+    jobs = out.with_name(out.name + ".jobs")
+    tasks = {p.name.rsplit("-", 1)[1]: p.read_text().split() for p in (jobs / SLURM_DIR).glob("*.tasks")}
+    assert tasks == {"settle.tasks": ["seed01", "seed02"], "cycle1.tasks": ["seed01/p0001", "seed02/p0003"],
+                     "cycle2.tasks": ["seed01/p0002", "seed02/p0004"]}
+    with h5py.File(out, "r") as f:
+        assert len(str(f["dem"].attrs["slurm_jobs"]).split(",")) == 3
+    assert sorted(_peaks(out)) == [(10.0, 1), (10.0, 2), (60.0, 1), (60.0, 2)]
+    assert (jobs / "seed01" / "p0001" / "recycled.restart").exists()

@@ -183,20 +183,47 @@ def lack_of_fit_z(al: Aligned, pred: np.ndarray, df: float, sigma_real: np.ndarr
     return lack_of_fit(al, pred, df, sigma_real)[0]
 
 
-def summary_signal(al: Aligned) -> Signal:
-    """Peak-force mismatch per setpoint: Welch t of the mean residual against recording scatter + sim error."""
+def _setpoint_errors(al: Aligned) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per setpoint: the setpoints, repeats, the variance of the recording's mean and the sim curve's covariance."""
     c = al.cycles
     g = c.groupby("setpoint_kpa", sort=True)
-    mean_res = g["residual_n"].mean()
     n = g["residual_n"].count().to_numpy(dtype=np.float64)
     s = g["peak_force_n"].std(ddof=1).to_numpy()
     pooled = al.repeat_std_n if np.isfinite(al.repeat_std_n) else 0.0
     s = np.where(np.isfinite(s) & (n > 1), s, pooled)
     noise_floor = float(np.nanmedian(c["noise_n"])) if c["noise_n"].notna().any() else 0.0
     s = np.maximum(s, max(noise_floor, 1e-6))
-    sp = mean_res.index.to_numpy()
-    cov_sim = al.curve.cov_at(sp)
-    v_real, v_sim = s**2 / n, np.diag(cov_sim)
+    sp = g["residual_n"].mean().index.to_numpy()
+    return sp, n, s**2 / n, al.curve.cov_at(sp)
+
+
+def detection_limit(al: Aligned) -> pd.DataFrame:
+    """Per gripping setpoint, the smallest peak-force change at that setpoint alone that the summary test's omnibus
+    look would flag (the z whose square reaches its share of the false-alarm budget in a chi-square with one degree
+    per setpoint, times the standard error of the mean residual there), and that change as a fraction of the
+    simulated grip (force above the no-grip level). The recording's scatter is its pooled model (cycle_sigma):
+    three repeats' own standard deviation is too uncertain to promise power with."""
+    sp, n, _, cov_sim = _setpoint_errors(al)
+    sigma = pd.Series(cycle_sigma(al, with_sim=False)).groupby(al.cycles["setpoint_kpa"].to_numpy()).mean()
+    v_real = sigma.reindex(sp).to_numpy(dtype=np.float64) ** 2 / n
+    p_flag = LOOK_WEIGHTS["omnibus"] * float(sps.norm.sf(SUMMARY_ALPHA_Z))
+    z_flag = float(np.sqrt(sps.chi2.isf(p_flag, max(sp.size, 1))))
+    d = z_flag * np.sqrt(v_real + np.diag(cov_sim))
+    grip = np.maximum(al.curve.force_n(sp) - al.curve.no_grip_n, 0.0)
+    keep = sp > VENTED_KPA
+    with np.errstate(divide="ignore"):
+        share = np.where(grip > 0, d / np.where(grip > 0, grip, 1.0), np.inf)
+    return pd.DataFrame({"setpoint_kpa": sp[keep], "repeats": n[keep], "detectable_n": d[keep],
+                         "grip_n": grip[keep], "share_of_grip": share[keep]})
+
+
+def summary_signal(al: Aligned) -> Signal:
+    """Peak-force mismatch per setpoint: Welch t of the mean residual against recording scatter + sim error."""
+    c = al.cycles
+    g = c.groupby("setpoint_kpa", sort=True)
+    mean_res = g["residual_n"].mean()
+    sp, n, v_real, cov_sim = _setpoint_errors(al)
+    v_sim = np.diag(cov_sim)
     se = np.sqrt(v_real + v_sim)
     sim_dof = al.curve.dof_at(sp)
     dof = (v_real + v_sim) ** 2 / (v_real**2 / np.maximum(n - 1, 1) + v_sim**2 / np.maximum(sim_dof, 1) + 1e-300)
@@ -224,6 +251,7 @@ def summary_signal(al: Aligned) -> Signal:
     table = pd.DataFrame({"setpoint_kpa": sp, "mean_residual_n": mean_res.to_numpy(), "se_n": se, "z": z})
     c2 = c.assign(dev=c["residual_n"] - g["residual_n"].transform("mean"))
     rep = c2.groupby("repeat")["dev"].agg(["mean", "count"])
+    pooled = al.repeat_std_n if np.isfinite(al.repeat_std_n) else 0.0
     rep_z = rep["mean"].to_numpy() / (pooled / np.sqrt(rep["count"].to_numpy()) + 1e-12)
     repeats = [int(r) for r, zz in zip(rep.index, rep_z, strict=True) if abs(zz) >= POINT_Z] or None
     rng = _range(sp, z)

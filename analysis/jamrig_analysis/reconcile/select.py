@@ -26,6 +26,7 @@ from jamrig_analysis.reconcile.locate import (
     Signal,
     alternation_z,
     cycle_signals,
+    detection_limit,
     lack_of_fit_z,
     p_to_z,
     serial_z,
@@ -49,6 +50,7 @@ EVIDENCE_Z_CAP = 25.0
 RATE_PRIOR = 6.0
 POOL = 3  # pairs are also tried among the next best singles up to this rank
 SHAPED = ("membrane_stretch", "jamming_threshold")
+POWER_SHARE = 0.5  # `none` needs the power to see a change of this share of the grip at some setpoint
 UNJAMMED_RATIO = 0.6  # at the lowest gripping setpoint a threshold leaves at most this share of the grip
 
 
@@ -291,6 +293,21 @@ def thin_data(al: Aligned, ctx: ModelContext) -> list[str]:
     return needs
 
 
+def underpowered(al: Aligned) -> list[str]:
+    """When nothing is detected: what the data would need to see a change of POWER_SHARE of the simulated grip at
+    some gripping setpoint (empty when they can already)."""
+    lim = detection_limit(al)
+    lim = lim[np.isfinite(lim["share_of_grip"])]
+    if lim.empty or float(lim["share_of_grip"].min()) <= POWER_SHARE:
+        return []
+    best = lim.loc[lim["share_of_grip"].idxmin()]
+    more = int(np.ceil(best["repeats"] * (best["share_of_grip"] / POWER_SHARE) ** 2))
+    return [f"more repeats and seeds: the smallest peak-force change the tests could see is "
+            f"{best['detectable_n']:.3g} N at {best['setpoint_kpa']:g} kPa, {best['share_of_grip']:.0%} of the "
+            f"simulated grip there, so even a loss of {POWER_SHARE:.0%} of the grip at any setpoint would pass "
+            f"unseen; about {more} repeats and seeds per setpoint (has {int(best['repeats'])}) would see it"]
+
+
 def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray, sigma: np.ndarray,
            sigma_real: np.ndarray) -> Choice:
     """The verdict: none, insufficient_data, unexplained or a named model of one or two effects."""
@@ -315,7 +332,7 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
     choice = Choice("none", None, none_fit, fams, [])
     base = none_fit.bic
     if not detected:
-        needs = thin_data(al, ctx)
+        needs = thin_data(al, ctx) or underpowered(al)
         if needs:
             choice.verdict = "insufficient_data"
             choice.needs = needs

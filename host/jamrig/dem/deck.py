@@ -5,7 +5,9 @@ write a restart) once per seed, then `pressure_deck` (read the restart, apply th
 pressure with the wallforce regions and the servo top plate, settle, move the cube out while its
 force is printed) once per (setpoint, seed). Geometry (z up, SI units): the container is the box
 |x|, |y| <= L/2 above the bottom plate at z = 0; the bottom has a hole of the cube's edge in which
-the cube (top face flush with z = 0 at the start) moves up into the bed and back out.
+the cube (top face flush with z = 0 at the start) moves up into the bed and back out. Atom types: 1 the beads,
+2 the container (side walls, bottom, top plate), 3 the cube, so that the membrane's friction on the cube can differ
+from the container's.
 """
 
 from __future__ import annotations
@@ -15,7 +17,14 @@ from dataclasses import dataclass, field
 
 from jamrig.campaign.config import Campaign
 from jamrig.dem.bed import BedPlan, plan_bed
-from jamrig.dem.effects import DemEffect, applied_kpa, leak_rate_per_s
+from jamrig.dem.effects import (
+    DemEffect,
+    applied_kpa,
+    consecutive_cycles,
+    cube_friction_factor,
+    leak_rate_per_s,
+    sealed_area_mm2,
+)
 from jamrig.dem.mesh import bottom_triangles, cube_triangles, plate_triangles, stl_text
 from jamrig.dem.scale import (
     GRAVITY_M_S2,
@@ -35,6 +44,8 @@ SERVO_KP = 0.5  # servo plate PID gain (LIGGGHTS scales it by the relative force
 SERVO_SPEED_M_S = 2.0  # vel_max; must stay below skin / (2 dt)
 HARD_PARTICLES_ABOVE_PA = 1e9  # LIGGGHTS refuses E above this without `hard_particles yes`
 FIRST_PRIME_SEED = 10007  # LIGGGHTS insertion seeds must be primes above 10000
+BEAD_TYPE, CONTAINER_TYPE, CUBE_TYPE = 1, 2, 3
+N_TYPES = 3
 
 # Recorded phase numbers (the rig's six phases; 3, the conditioning pulses, has no DEM counterpart).
 PHASE_INSERT, PHASE_SETTLE, PHASE_CUBE_IN, PHASE_PRESSURE, PHASE_CUBE_OUT = 1, 2, 4, 5, 6
@@ -168,9 +179,34 @@ class DemModel:
         return (a, a, self.insert_height_m + 2.0 * self.diameter_m)
 
     @property
+    def consecutive(self) -> bool:
+        """Each seed's cycles run one after another on one bed (packing_history)."""
+        return consecutive_cycles(list(self.effects))
+
+    @property
+    def close_steps(self) -> int:
+        """Steps to lift the pulled-out cube back flush with the bottom (at the cube-in speed)."""
+        return max(1, round((self.out_travel_m - self.insert_depth_m) / self.insert_depth_m * self.steps.cube_in))
+
+    @property
+    def recycle_run(self) -> int:
+        """Steps after a cycle whose bed the next one reuses: hole closed, vent ramp, rest, cube in, rest (a vented
+        cycle skips the vent ramp but keeps its length, so that every cycle on a bed starts at the same step)."""
+        s = self.steps
+        return self.close_steps + s.pressure + s.hold + s.cube_in + s.hold
+
+    def cycle_start_step(self, bed_cycle: int) -> int:
+        """Time step at which the bed_cycle-th (0-based) cycle on one bed starts (its restart's step)."""
+        return self.steps.settle_run + bed_cycle * (self.steps.pressure_run + self.recycle_run)
+
+    @property
     def particle_steps(self) -> int:
-        """Particle time steps of the whole campaign (settle once per seed, one pressure run per cycle)."""
-        runs = self.n_seeds * self.steps.settle_run + self.n_seeds * len(self.setpoints_kpa) * self.steps.pressure_run
+        """Particle time steps of the whole campaign (settle once per seed, one pressure run per cycle, and the
+        recycle runs between the cycles of a reused bed)."""
+        n_sp = len(self.setpoints_kpa)
+        runs = self.n_seeds * self.steps.settle_run + self.n_seeds * n_sp * self.steps.pressure_run
+        if self.consecutive:
+            runs += self.n_seeds * max(n_sp - 1, 0) * self.recycle_run
         return self.bed.n_beads * runs
 
     def cube_top_z_m(self, step: int) -> float:
@@ -315,17 +351,26 @@ def _header(model: DemModel, title: str) -> list[str]:
     return lines
 
 
-def _physics(model: DemModel) -> list[str]:
-    e, nu, cor = model.youngs_modulus_pa, model.poisson, model.restitution
+def _friction_matrix(model: DemModel, cube_factor: float) -> str:
+    """coefficientFriction values, row by row over the atom types: grain-grain, grain-container, grain-cube; walls
+    never touch each other (their entries are the container's)."""
     mg, mw = model.friction_grain, model.friction_wall
+    mc = mw * cube_factor
+    rows = [[mg, mw, mc], [mw, mw, mw], [mc, mw, mw]]
+    return " ".join(f"{v:.6g}" for row in rows for v in row)
+
+
+def _physics(model: DemModel, cube_factor: float = 1.0) -> list[str]:
+    e, nu, cor = model.youngs_modulus_pa, model.poisson, model.restitution
     a = model.container_edge_m / 2.0
+    n = N_TYPES
     return [
         f"neighbor {model.skin_m:.6g} bin",
         "neigh_modify delay 0",
-        f"fix m1 all property/global youngsModulus peratomtype {e:.6g} {e:.6g}",
-        f"fix m2 all property/global poissonsRatio peratomtype {nu:g} {nu:g}",
-        f"fix m3 all property/global coefficientRestitution peratomtypepair 2 {cor:g} {cor:g} {cor:g} {cor:g}",
-        f"fix m4 all property/global coefficientFriction peratomtypepair 2 {mg:.6g} {mw:.6g} {mw:.6g} {mw:.6g}",
+        f"fix m1 all property/global youngsModulus peratomtype {' '.join([f'{e:.6g}'] * n)}",
+        f"fix m2 all property/global poissonsRatio peratomtype {' '.join([f'{nu:g}'] * n)}",
+        f"fix m3 all property/global coefficientRestitution peratomtypepair {n} {' '.join([f'{cor:g}'] * n * n)}",
+        f"fix m4 all property/global coefficientFriction peratomtypepair {n} {_friction_matrix(model, cube_factor)}",
         "pair_style gran model hertz tangential history",
         "pair_coeff * *",
         f"timestep {model.timestep_s:.6g}",
@@ -341,14 +386,29 @@ def thermo_every(model: DemModel) -> int:
     return max(model.print_every_steps * 10, 1000)
 
 
-def _output(model: DemModel, history: str, plate: bool, first_phase: int, thermo_extra: str = "") -> list[str]:
+def _suction_lines(model: DemModel, area_mm2: float, out_step: int) -> list[str]:
+    """A sealed membrane's pull on the cube: membrane pressure x sealed area while the cube's top face is inside the
+    container (z > 0), added to the cube's z force; a membrane-cube force that no grain carries. The pull-out
+    starts at out_step."""
+    v = model.cube_out_speed_m_s * model.timestep_s  # m per step
+    return [
+        f"variable cubetop equal {model.insert_depth_m:.9g}-{v:.9g}*(step-{out_step})*(step>{out_step})",
+        f"variable suction equal v_Pnow*{area_mm2 * 1e-6:.9g}*(v_cubetop>0)",
+        "variable cfz equal f_cube[3]+v_suction",
+    ]
+
+
+def _output(model: DemModel, history: str, plate: bool, first_phase: int, thermo_extra: str = "",
+            sealed_area_mm2_: float = 0.0, out_step: int = 0) -> list[str]:
     plate_f = "f_plate[3]" if plate else "0"
+    cfz = (_suction_lines(model, sealed_area_mm2_, out_step) if sealed_area_mm2_ > 0.0
+           else ["variable cfz equal f_cube[3]"])
     return [
         f"variable phase equal {first_phase}",
         "variable step equal step",
         "variable cfx equal f_cube[1]",
         "variable cfy equal f_cube[2]",
-        "variable cfz equal f_cube[3]",
+        *cfz,
         f"variable pfz equal {plate_f}",
         "variable kin equal ke",
         "variable natoms equal atoms",
@@ -370,10 +430,10 @@ def settle_deck(model: DemModel, seed_index: int, history: str = "history.txt",
     lines = _header(model, f"insert, settle, cube in (seed index {seed_index}, insertion seed {seed})")
     lines += [
         f"region domain block {lo[0]:.9g} {hi[0]:.9g} {lo[1]:.9g} {hi[1]:.9g} {lo[2]:.9g} {hi[2]:.9g} units box",
-        "create_box 2 domain",
+        f"create_box {N_TYPES} domain",
         *_physics(model),
         "fix bottom all mesh/surface file bottom.stl type 2",
-        "fix cube all mesh/surface/stress file cube.stl type 2",
+        f"fix cube all mesh/surface/stress file cube.stl type {CUBE_TYPE}",
         "fix walls all wall/gran model hertz tangential history mesh n_meshes 2 meshes bottom cube limitForce on",
         f"region insert block {-a + r:.9g} {a - r:.9g} {-a + r:.9g} {a - r:.9g} 0 {model.insert_height_m:.9g} "
         "units box",
@@ -408,23 +468,74 @@ def _leak_lines(model: DemModel, p_pa: float, out_step: int) -> list[str]:
     return [f"variable P equal {p_pa:.9g}*exp(-{rate:.9g}*(step-{out_step})*{model.timestep_s:.9g})"]
 
 
+def _recycle_lines(model: DemModel, pressurised: bool, restart: str, out_end_step: int) -> list[str]:
+    """After a cycle whose bed the next one reuses (the pull-out ended at out_end_step): stop printing; lift the cube
+    back flush with the bottom (closing the hole, as the membrane over it does); vent, the pressure ramped to zero
+    with the top plate replaced by a top wall force of the same pressure; rest; move the cube into the bed as the
+    settle run does; rest; write the restart the next cycle reads."""
+    s = model.steps
+    v_in = model.cube_in_speed_m_s
+    close_v = (model.out_travel_m - model.insert_depth_m) / (model.close_steps * model.timestep_s)
+    lines = ["unfix history", "unfix cube_out",
+             f"fix cube_close all move/mesh mesh cube linear 0 0 {close_v:.9g}", f"run {model.close_steps}",
+             "unfix cube_close"]
+    if pressurised:
+        vent0 = out_end_step + model.close_steps
+        a, t = model.container_edge_m / 2.0, model.wall_thickness_m
+        lines += [
+            "variable Pvent0 equal ${P}",
+            f"variable vent equal (step-{vent0})/{s.pressure}",
+            "variable P equal v_Pvent0*(1-v_vent)*(v_vent<1)",
+            "variable vtop0 equal bound(all,zmax)",
+            f"variable vtop_lo equal ${{vtop0}}+{model.radius_m - t:.9g}",
+            "unfix walls", "unfix plate",
+            "fix walls all wall/gran model hertz tangential history mesh n_meshes 2 meshes bottom cube limitForce on",
+            *WallForceRegion("wf_vtop", (-a, -a, math.nan), (a, a, model.domain_hi_m[2]), (0.0, 0.0, -1.0),
+                             f"{model.container_edge_m**2:.9g}").deck_lines("P"),
+        ]
+        lines[-5] = lines[-5].replace(" nan ", " ${vtop_lo} ")
+    lines += [
+        f"run {s.pressure}",
+        f"run {s.hold}",
+        f"fix cube_back all move/mesh mesh cube linear 0 0 {v_in:.9g}",
+        f"run {s.cube_in}",
+        "unfix cube_back",
+        f"run {s.hold}",
+        f"write_restart {restart}",
+    ]
+    return lines
+
+
 def pressure_deck(model: DemModel, setpoint_kpa: float, history: str = "history.txt",
-                  restart: str = "settled.restart") -> str:
-    """From the settled bed: apply `setpoint_kpa` (ramped), settle, move the cube out while printing its force."""
+                  restart: str = "settled.restart", bed_cycle: int = 0, write_restart: str | None = None) -> str:
+    """From the settled bed: apply `setpoint_kpa` (ramped), settle, move the cube out while printing its force.
+
+    `bed_cycle` > 0: `restart` is the previous cycle's on this bed (vented, cube back in), this cycle starts at
+    `model.cycle_start_step(bed_cycle)`. `write_restart`: after the cycle, vent, move the cube back in and write
+    that restart file for the next cycle on this bed."""
     s = model.steps
     r = model.radius_m
-    applied = applied_kpa(list(model.effects), setpoint_kpa)
+    effects = list(model.effects)
+    applied = applied_kpa(effects, setpoint_kpa)
+    top = applied_kpa(effects, max(model.setpoints_kpa, default=setpoint_kpa))
+    cube_factor = cube_friction_factor(effects, applied, top)
+    area = sealed_area_mm2(effects, applied, top)
     p_pa = applied * 1000.0
-    s0, ramp = s.settle_run, max(1, round(s.pressure * PRESSURE_RAMP_FRACTION))
+    s0, ramp = model.cycle_start_step(bed_cycle), max(1, round(s.pressure * PRESSURE_RAMP_FRACTION))
     title = f"pressure {setpoint_kpa:g} kPa, settle, cube out"
     if model.effects:
-        title += f" (effects {' '.join(e.label() for e in model.effects)}: membrane at {applied:g} kPa)"
+        title += f" (effects {' '.join(e.label() for e in model.effects)}: membrane at {applied:g} kPa"
+        if cube_factor != 1.0:
+            title += f", membrane-cube friction x {cube_factor:.4g}"
+        if area > 0.0:
+            title += f", sealed area {area:.4g} mm2"
+        title += ")"
     lines = _header(model, title)
     lines += [
         f"read_restart {restart}",
-        *_physics(model),
+        *_physics(model, cube_factor),
         "fix bottom all mesh/surface file bottom.stl type 2",
-        f"fix cube all mesh/surface/stress file cube.stl type 2 move 0 0 {model.insert_depth_m:.9g}",
+        f"fix cube all mesh/surface/stress file cube.stl type {CUBE_TYPE} move 0 0 {model.insert_depth_m:.9g}",
     ]
     pressurised = p_pa > 0.0
     if pressurised:
@@ -452,7 +563,8 @@ def pressure_deck(model: DemModel, setpoint_kpa: float, history: str = "history.
     lines += [
         "variable Pnow equal v_P",
         "fix integrate all nve/sphere",
-        *_output(model, history, plate=pressurised, first_phase=PHASE_PRESSURE),
+        *_output(model, history, plate=pressurised, first_phase=PHASE_PRESSURE, sealed_area_mm2_=area,
+                 out_step=s0 + s.pressure),
         f"run {s.pressure}",
         f"variable phase equal {PHASE_CUBE_OUT}",
         *(_leak_lines(model, p_pa, s0 + s.pressure) if pressurised else []),
@@ -460,4 +572,6 @@ def pressure_deck(model: DemModel, setpoint_kpa: float, history: str = "history.
         f"fix cube_out all move/mesh mesh cube linear 0 0 {-model.cube_out_speed_m_s:.9g}",
         f"run {s.cube_out}",
     ]
+    if write_restart is not None:
+        lines += _recycle_lines(model, pressurised, write_restart, s0 + s.pressure_run)
     return "\n".join(lines) + "\n"

@@ -7,7 +7,17 @@ only says how each acts on the deck:
 
 - pressure_offset (offset_kpa): the gauge reads true + offset, so the membrane carries setpoint - offset;
 - jamming_threshold (threshold_kpa): below the threshold the grains do not jam: no confining pressure;
-- pressure_leak (leak_rate_per_s): the membrane pressure decays as exp(-rate t) while the cube is pulled out.
+- pressure_leak (leak_rate_per_s): the membrane pressure decays as exp(-rate t) while the cube is pulled out;
+- membrane_stretch (onset_kpa with decay_kpa or loss_at_top): the membrane's friction on the cube (the cube is its
+  own atom type) falls as exp(-(p - onset) / decay) above the onset, per setpoint; from loss_at_top the decay is the
+  one that loses that fraction at the campaign's highest setpoint;
+- seal_suction (sealed_area_mm2, optional onset_kpa): the sealed membrane pulls the cube into the bed with
+  membrane pressure x sealed area while the cube's top face is inside the container, a force between membrane and
+  cube that no grain carries. The area is the full sealed area from zero vacuum, or, with an onset, grows linearly
+  from the onset to the highest setpoint;
+- packing_history (no parameter): each insertion seed's cycles run one after another on the same bed, in the
+  campaign's setpoint order (each pressure run starts from the previous cycle's restart file, vented with the cube
+  back in), so any memory of earlier vacuum is the grains' own; reconcile's gain or memory parameters are not used.
 
 The recorded setpoint stays the nominal one (what the rig's gauge would read).
 """
@@ -19,11 +29,14 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-# effect -> (its parameters the deck uses, each required)
-DECK_FORMS: dict[str, tuple[str, ...]] = {
-    "pressure_offset": ("offset_kpa",),
-    "jamming_threshold": ("threshold_kpa",),
-    "pressure_leak": ("leak_rate_per_s",),
+# effect -> the parameter sets its deck form accepts, the first complete one used (each set's parameters required)
+DECK_FORMS: dict[str, tuple[tuple[str, ...], ...]] = {
+    "pressure_offset": (("offset_kpa",),),
+    "jamming_threshold": (("threshold_kpa",),),
+    "pressure_leak": (("leak_rate_per_s",),),
+    "membrane_stretch": (("onset_kpa", "decay_kpa"), ("onset_kpa", "loss_at_top")),
+    "seal_suction": (("sealed_area_mm2", "onset_kpa"), ("sealed_area_mm2",)),
+    "packing_history": ((),),
 }
 
 
@@ -55,15 +68,27 @@ def _check(name: str, params: dict[str, float], source: str) -> DemEffect:
     if unknown:
         raise EffectError(f"{source}: {name} has no parameter {', '.join(unknown)}; its parameters: "
                           f"{', '.join(sorted(known))}")
-    missing = [p for p in DECK_FORMS[name] if p not in params]
-    if missing:
-        raise EffectError(f"{source}: {name} in the DEM needs {', '.join(missing)} (e.g. "
-                          f"{name}:{DECK_FORMS[name][0]}=...)")
-    used = {p: float(params[p]) for p in DECK_FORMS[name]}
+    form = next((f for f in DECK_FORMS[name] if all(p in params for p in f)), None)
+    if form is None:
+        first = DECK_FORMS[name][0]
+        alternatives = " or ".join("+".join(f) for f in DECK_FORMS[name])
+        raise EffectError(f"{source}: {name} in the DEM needs {alternatives} (e.g. "
+                          f"{name}:{','.join(p + '=...' for p in first)})")
+    used = {p: float(params[p]) for p in form}
     for p, v in used.items():
         if not math.isfinite(v) or v < 0.0:
             raise EffectError(f"{source}: {name} {p} = {v:g}: must be finite and >= 0")
+    if used.get("decay_kpa", 1.0) <= 0.0:
+        raise EffectError(f"{source}: {name} decay_kpa must be > 0")
+    if not used.get("loss_at_top", 0.0) < 1.0:
+        raise EffectError(f"{source}: {name} loss_at_top = {used['loss_at_top']:g}: must be below 1 (a membrane that "
+                          "loses all its friction has no finite decay)")
     return DemEffect(name, used)
+
+
+def deck_params(name: str) -> set[str]:
+    """Every parameter some deck form of `name` uses."""
+    return {p for form in DECK_FORMS.get(name, ()) for p in form}
 
 
 def parse_effect(text: str) -> DemEffect:
@@ -98,8 +123,8 @@ def effects_from_report(path: str | Path) -> list[DemEffect]:
     for e in effects:
         params = {k: float(v["value"]) for k, v in (e.get("parameters") or {}).items()
                   if isinstance(v, dict) and v.get("value") is not None and math.isfinite(float(v["value"]))}
-        out.append(_check(str(e.get("name")), {k: v for k, v in params.items() if k in DECK_FORMS.get(
-            str(e.get("name")), ())}, f"--effects-from {p}"))
+        name = str(e.get("name"))
+        out.append(_check(name, {k: v for k, v in params.items() if k in deck_params(name)}, f"--effects-from {p}"))
     return out
 
 
@@ -127,6 +152,47 @@ def applied_kpa(effects: list[DemEffect], setpoint_kpa: float) -> float:
 def leak_rate_per_s(effects: list[DemEffect]) -> float:
     """Decay rate of the membrane pressure during the cube's pull-out (0 without a leak)."""
     return sum(e.params["leak_rate_per_s"] for e in effects if e.name == "pressure_leak")
+
+
+def cube_friction_factor(effects: list[DemEffect], applied_kpa_: float, top_kpa: float) -> float:
+    """Membrane-cube friction relative to the plain DEM's at a membrane vacuum (1 without membrane_stretch)."""
+    factor = 1.0
+    for e in effects:
+        if e.name != "membrane_stretch":
+            continue
+        onset = e.params["onset_kpa"]
+        if "decay_kpa" in e.params:
+            decay = e.params["decay_kpa"]
+        else:
+            loss = e.params["loss_at_top"]
+            if loss <= 0.0 or top_kpa <= onset:
+                continue
+            decay = (top_kpa - onset) / -math.log(1.0 - loss)
+        factor *= math.exp(-max(applied_kpa_ - onset, 0.0) / decay)
+    return factor
+
+
+def sealed_area_mm2(effects: list[DemEffect], applied_kpa_: float, top_kpa: float) -> float:
+    """Sealed membrane area on the cube at a membrane vacuum (0 without seal_suction or without vacuum)."""
+    area = 0.0
+    if applied_kpa_ <= 0.0:
+        return area
+    for e in effects:
+        if e.name != "seal_suction":
+            continue
+        full, onset = e.params["sealed_area_mm2"], e.params.get("onset_kpa", 0.0)
+        if onset <= 0.0:
+            area += full
+        elif top_kpa > onset:
+            area += full * min(max((applied_kpa_ - onset) / (top_kpa - onset), 0.0), 1.0)
+        elif applied_kpa_ >= onset:
+            area += full
+    return area
+
+
+def consecutive_cycles(effects: list[DemEffect]) -> bool:
+    """Cycles of one seed run on one bed, one after another (packing_history)."""
+    return any(e.name == "packing_history" for e in effects)
 
 
 def provenance(effects: list[DemEffect]) -> str:

@@ -55,13 +55,17 @@ class CycleRun:
     history_text: str
     started: str
     wall_s: float
+    step_offset: int = 0  # steps of earlier cycles on the same bed before this one's pressure run
 
 
-def cycle_traces(model: DemModel, contact_depth_mm: float, settle: History, pressure: History) -> dict[str, np.ndarray]:
-    """The recording's trace columns from the two histories (settle rows before the pressure run's first step)."""
-    first = int(pressure["step"][0]) if len(pressure) else np.iinfo(np.int64).max
+def cycle_traces(model: DemModel, contact_depth_mm: float, settle: History, pressure: History,
+                 step_offset: int = 0) -> dict[str, np.ndarray]:
+    """The recording's trace columns from the two histories (settle rows before the pressure run's first step). A
+    cycle on a reused bed is laid on a fresh cycle's timeline (its steps less `step_offset`)."""
+    p_step = pressure["step"] - step_offset
+    first = int(p_step[0]) if len(pressure) else np.iinfo(np.int64).max
     keep = settle["step"] < first
-    step = np.concatenate([settle["step"][keep], pressure["step"]])
+    step = np.concatenate([settle["step"][keep], p_step])
     phase = np.concatenate([settle["phase"][keep], pressure["phase"]]).astype(np.uint8)
     force = np.concatenate([settle["cube_fz_n"][keep], pressure["cube_fz_n"]])
     p_kpa = np.concatenate([settle["pressure_pa"][keep], pressure["pressure_pa"]]) / 1000.0
@@ -90,7 +94,7 @@ def _phase_events(traces: dict[str, np.ndarray]) -> list[dict]:
 
 def make_cycle(model: DemModel, campaign: Campaign, run: CycleRun) -> CycleData:
     """A complete CycleData with traces, events and the peak force (jamrig_analysis.peaks.extract_peak)."""
-    tr = cycle_traces(model, campaign.rig.contact_depth_mm, run.settle, run.pressure)
+    tr = cycle_traces(model, campaign.rig.contact_depth_mm, run.settle, run.pressure, run.step_offset)
     if not np.any(tr["phase"] == PHASE_CUBE_OUT):
         raise ValueError(f"cycle {run.plan_index}: the pressure run printed no phase-6 samples")
     pk = extract_peak(tr["t_s"], tr["position_mm"], tr["force_n"], tr["phase"])

@@ -113,7 +113,8 @@ class _Gather:
             plan_index=int(job.plan_index or 0), setpoint_kpa=float(job.setpoint_kpa or 0.0),
             seed_index=job.seed_index, insertion_seed=job.insertion_seed, settle=self.settled[job.after],
             pressure=parse_history(done.history_text, str(done.folder / HISTORY)), deck=deck,
-            log_text=_log_text(done.folder), history_text=done.history_text, started=started, wall_s=done.wall_s))
+            log_text=_log_text(done.folder), history_text=done.history_text, started=started, wall_s=done.wall_s,
+            step_offset=self.model.cycle_start_step(job.bed_cycle) - self.model.steps.settle_run))
         return float(cycle.peak_force_n)
 
 
@@ -131,7 +132,7 @@ def _run_local(base: Path, jobs: list[Job], model: DemModel, np: int, prog: _Pro
             pdir, pdeck = write_job(base, model, pjob)
             prog.bar.set_postfix_str(f"{sp:g} kPa seed {k + 1}")
             started = now_iso()
-            prun = run_liggghts(pdir, DECK, np, HISTORY, prog.step_cb(model.steps.settle_run))
+            prun = run_liggghts(pdir, DECK, np, HISTORY, prog.step_cb(model.cycle_start_step(pjob.bed_cycle)))
             peak = gather.pressure(pjob, pdeck, _Done.read(pdir, prun.wall_s), started)
             prog.finish_run(model.steps.pressure_run, f"{sp:g} kPa seed {k + 1}: peak {peak:.2f} N "
                             f"({prun.wall_s:.1f} s)")

@@ -1,5 +1,6 @@
-"""DEM jobs on Slurm: each stage (the seeds' settle runs, then the pressure runs that read their restart files) is
-one `sbatch` job array written and tracked here; the pressure array waits for the settle array (afterok).
+"""DEM jobs on Slurm: each stage (the seeds' settle runs, then the pressure runs that read their restart files; on
+reused beds, the first cycle of every seed, then the second, ...) is one `sbatch` job array written and tracked
+here; each array waits for the one before (afterok).
 
 Every array task runs LIGGGHTS in its job's folder (`mpirun -np $SLURM_NTASKS` above one rank) and writes
 `exit_status` and `wall_s` there, so the state of a campaign is on disk: a job whose folder holds exit status 0 is
@@ -139,18 +140,22 @@ def cancel(job_ids: Sequence[str]) -> None:
 
 def run_jobs(root: Path, jobs: Sequence[Job], opts: SlurmOptions, stage_name: str,
              on_poll: Callable[[int, int], None] | None = None, timeout_s: float | None = None) -> list[str]:
-    """Submits the unfinished jobs (settle array, then the pressure array after it) and waits until both have
-    left the queue; raises LiggghtsError naming every task that did not end with status 0. Returns the job ids
+    """Submits the unfinished jobs, one array per stage (the settle runs, then the pressure runs; on reused beds one
+    array per cycle of the seeds' sequences), each after the one before (afterok), and waits until all have left
+    the queue; raises LiggghtsError naming every task that did not end with status 0. Returns the job ids
     (empty when every job had already finished). `on_poll(done, total)` reports progress."""
-    settle = [j.folder for j in jobs if j.kind == "settle" and not finished(root / j.folder)]
-    pressure = [j.folder for j in jobs if j.kind == "pressure" and not finished(root / j.folder)]
+    stages = sorted({j.stage for j in jobs})
+    chained = len(stages) > 2  # cycles on reused beds: one array per place in the seeds' sequences
     ids: list[str] = []
+    todo: list[Path] = []
     try:
-        if settle:
-            ids.append(submit(root, f"{stage_name}-settle", settle, opts))
-        if pressure:
-            ids.append(submit(root, f"{stage_name}-pressure", pressure, opts, after=ids[0] if settle else None))
-        todo = [root / f for f in settle + pressure]
+        for stage in stages:
+            folders = [j.folder for j in jobs if j.stage == stage and not finished(root / j.folder)]
+            if not folders:
+                continue
+            suffix = "settle" if stage == 0 else f"cycle{stage}" if chained else "pressure"
+            ids.append(submit(root, f"{stage_name}-{suffix}", folders, opts, after=ids[-1] if ids else None))
+            todo += [root / f for f in folders]
         t0 = time.monotonic()
         while ids and _queued(ids) > 0:
             if on_poll is not None:
