@@ -35,19 +35,20 @@ def hil_built() -> Built:
 
 @pytest.fixture
 def connect(backend: str, request: pytest.FixtureRequest) -> Iterator[Callable[..., Rig]]:
-    """connect(speed=None, heartbeat_s=0.3, effects=None, hello=True) -> Rig.
+    """connect(speed=None, heartbeat_s=0.1, effects=None, hello=True) -> Rig.
 
     hello: say HELLO with this schema's hash first, as every host does (the device refuses motion,
     vacuum and configuration before it; it also arms the watchdog, which the probe's heartbeats feed).
-    speed: the simulated device's clock in virtual s per wall s, busy or idle (None: as fast as it
-    goes when busy, 5x when idle); the firmware in simavr always runs as fast as the emulator can.
+    speed: the device's clock in virtual (emulated) s per wall s at most, busy or idle (None: the simulated
+    device as fast as it goes when busy, 5x when idle; the firmware in simavr as fast as the emulator goes,
+    up to the speed at which the host's keepalive still feeds the default watchdog).
     """
     if backend == "board" and not os.environ.get("JAMRIG_PORT"):
         print(f"\nconformance: {BOARD_SKIP}")
         pytest.skip(BOARD_SKIP)
     opened: list[tuple[Probe, Any]] = []
 
-    def make(speed: float | None = None, heartbeat_s: float | None = 0.3, effects: Effects | None = None,
+    def make(speed: float | None = None, heartbeat_s: float | None = 0.1, effects: Effects | None = None,
              hello: bool = True) -> Rig:
         dev: Any
         if backend == "sim":
@@ -55,7 +56,8 @@ def connect(backend: str, request: pytest.FixtureRequest) -> Iterator[Callable[.
                             idle_speed_factor=speed if speed is not None else 5.0)
             port = dev.start()
         elif backend == "hil":
-            dev = HilDevice(RIG, effects or Effects(), seed=1, built=request.getfixturevalue("hil_built"))
+            dev = HilDevice(RIG, effects or Effects(), seed=1, built=request.getfixturevalue("hil_built"),
+                            max_speed=speed)
             port = dev.start()
         else:
             dev = None

@@ -71,9 +71,10 @@ def test_membrane_stretch_lowers_the_membrane_cube_friction_above_its_onset() ->
     assert plain[2] > _friction(_deck(by_loss, 40.0))[2] > 0.4 * plain[2]
 
 
-def test_seal_suction_pulls_the_cube_with_pressure_times_sealed_area_while_it_is_inside() -> None:
+def test_seal_suction_pulls_the_cube_with_pressure_times_sealed_area_until_the_membrane_peels() -> None:
     deck = _deck((parse_effect("seal_suction:sealed_area_mm2=100"),), 40.0)
-    assert "variable suction equal v_Pnow*0.0001*(v_cubetop>0)" in deck  # 100 mm² in m², times the pressure in Pa
+    # 100 mm² in m², times the pressure in Pa, until the cube is 1.5 grain diameters (6 mm at ci scale) out
+    assert "variable suction equal v_Pnow*0.0001*(v_cubetop>0.004)" in deck
     assert "variable cfz equal f_cube[3]+v_suction" in deck
     cubetop = re.search(r"^variable cubetop equal (.*)$", deck, re.M).group(1)
     assert cubetop.startswith("0.01-")  # the inserted depth until the pull-out starts

@@ -25,14 +25,25 @@ def built() -> Built:
     return ensure_built()
 
 
-@pytest.fixture
-def hil(built: Built) -> Iterator[tuple[HilDevice, Probe]]:
-    dev = HilDevice(RigParams(contact_depth_mm=3.0, start_position_mm=2.0), seed=3, built=built)
+def _open(built: Built, max_speed: float | None) -> Iterator[tuple[HilDevice, Probe]]:
+    dev = HilDevice(RigParams(contact_depth_mm=3.0, start_position_mm=2.0), seed=3, built=built, max_speed=max_speed)
     probe = Probe(dev.start())
     probe.info()  # HELLO with this schema's hash: the firmware refuses motion and vacuum before it
     yield dev, probe
     probe.close()
     dev.stop()
+
+
+@pytest.fixture
+def hil(built: Built) -> Iterator[tuple[HilDevice, Probe]]:
+    """As fast as the host's keepalive allows."""
+    yield from _open(built, None)
+
+
+@pytest.fixture
+def hil_real_time(built: Built) -> Iterator[tuple[HilDevice, Probe]]:
+    """Held to real time: a 500 ms watchdog is then fed by the wall-clock heartbeats as on a board."""
+    yield from _open(built, 1.0)
 
 
 def test_pins_steps_hx711_adc(hil: tuple[HilDevice, Probe]) -> None:
@@ -91,8 +102,8 @@ def test_smoke_campaign_hil_peaks_match_plant(tmp_path: Path, built: Built) -> N
     assert dev.stats()["emulated_s"] >= sum(float(c.traces["t_s"][-1]) for c in cycles)
 
 
-def test_safety_timings_emulated(hil: tuple[HilDevice, Probe]) -> None:
-    dev, p = hil
+def test_safety_timings_emulated(hil_real_time: tuple[HilDevice, Probe]) -> None:
+    dev, p = hil_real_time
     t = abort_to_vent(dev, p)
     assert 0 < t.ms <= 5.0, t
     t = heartbeat_to_safe(dev, p, timeout_ms=500)

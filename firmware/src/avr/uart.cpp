@@ -93,6 +93,8 @@ int16_t uart_read() {
   return b;
 }
 
+bool uart_rx_pending() { return g_rx_count != 0; }
+
 uint16_t uart_tx_free() { return uint16_t(kTxSize - g_tx_count); }
 
 void uart_write(const uint8_t* p, uint16_t n) {

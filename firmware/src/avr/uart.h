@@ -18,6 +18,7 @@ constexpr uint8_t kTxSize = 208;
 
 void uart_init();
 int16_t uart_read();  // -1 when empty
+bool uart_rx_pending();  // a received byte waits (call with interrupts off to sleep on it)
 uint16_t uart_tx_free();
 void uart_write(const uint8_t* p, uint16_t n);  // n <= uart_tx_free()
 uint16_t uart_rx_overflows();

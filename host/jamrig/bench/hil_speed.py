@@ -6,9 +6,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from jamrig.bench.figure import Figure, at_most
+from jamrig.bench.figure import Figure, at_least, at_most
 from jamrig.hil.build import REPO, ensure_built
-from jamrig.hil.device import HilDevice
+from jamrig.hil.device import HilDevice, default_max_speed
 from jamrig.hil.safety import abort_to_vent, heartbeat_to_safe, over_vacuum_to_vent
 from jamrig.link.probe import Probe
 from jamrig.sim import RigParams
@@ -18,8 +18,9 @@ SMOKE = REPO / "tests" / "hil" / "smoke-hil.toml"
 
 def safety_figures(heartbeat_timeout_ms: int = 500) -> list[Figure]:
     built = ensure_built()
-    with HilDevice(RigParams(contact_depth_mm=3.0, start_position_mm=2.0), seed=5, built=built) as dev:
-        probe = Probe(dev.port)
+    # emulated-time figures: real time, so that a 500 ms watchdog is fed by the wall-clock heartbeats as on a board
+    with HilDevice(RigParams(contact_depth_mm=3.0, start_position_mm=2.0), seed=5, built=built, max_speed=1.0) as dev:
+        probe = Probe(dev.port, heartbeat_s=0.1)
         try:
             probe.info()  # HELLO with this schema's hash opens the firmware's command gate
             timings = [abort_to_vent(dev, probe), heartbeat_to_safe(dev, probe, heartbeat_timeout_ms),
@@ -45,10 +46,12 @@ def smoke_figures() -> list[Figure]:
         wall = time.perf_counter() - t0
     stats = held["s"].rig.sim.stats()  # type: ignore[attr-defined]
     speed = float(stats["speed"])
+    cap = default_max_speed()
     return [
         Figure("HIL emulator speed (firmware in simavr + plant bridge)", speed, "emulated s / wall s",
-               "real time", 1.0,
-               note=f"{stats['emulated_s']:.1f} emulated s over the reduced smoke campaign"),
+               "target 3x real time", 3.0, ">= 3", met=at_least(speed, 3.0),
+               note=f"{stats['emulated_s']:.1f} emulated s over the reduced smoke campaign; held to at most "
+                    f"{cap:g}x so that the host's wall-clock keepalive feeds the default watchdog"),
         Figure("HIL reduced smoke campaign, 2 setpoints x 2 repeats", wall, "s (wall)",
                "its emulated duration", float(stats["emulated_s"]), met=result.ended == "complete",
                note=f"tests/hil/smoke-hil.toml via --backend hil incl. build check and connect; ended {result.ended}"),

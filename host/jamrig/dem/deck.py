@@ -44,6 +44,7 @@ SERVO_KP = 0.5  # servo plate PID gain (LIGGGHTS scales it by the relative force
 SERVO_SPEED_M_S = 2.0  # vel_max; must stay below skin / (2 dt)
 HARD_PARTICLES_ABOVE_PA = 1e9  # LIGGGHTS refuses E above this without `hard_particles yes`
 FIRST_PRIME_SEED = 10007  # LIGGGHTS insertion seeds must be primes above 10000
+SEAL_TRAVEL_BEADS = 1.5  # seal_suction: pull-out travel (grain diameters) after which the membrane peels off the cube
 BEAD_TYPE, CONTAINER_TYPE, CUBE_TYPE = 1, 2, 3
 N_TYPES = 3
 
@@ -387,13 +388,15 @@ def thermo_every(model: DemModel) -> int:
 
 
 def _suction_lines(model: DemModel, area_mm2: float, out_step: int) -> list[str]:
-    """A sealed membrane's pull on the cube: membrane pressure x sealed area while the cube's top face is inside the
-    container (z > 0), added to the cube's z force; a membrane-cube force that no grain carries. The pull-out
-    starts at out_step."""
+    """A sealed membrane's pull on the cube: membrane pressure x sealed area, added to the cube's z force (a
+    membrane-cube force that no grain carries), until the cube has been pulled SEAL_TRAVEL_BEADS grain diameters
+    out, where the membrane peels off its face (past the grains' own peak, so that the force after the release is
+    the grains' alone). The pull-out starts at out_step."""
     v = model.cube_out_speed_m_s * model.timestep_s  # m per step
     return [
         f"variable cubetop equal {model.insert_depth_m:.9g}-{v:.9g}*(step-{out_step})*(step>{out_step})",
-        f"variable suction equal v_Pnow*{area_mm2 * 1e-6:.9g}*(v_cubetop>0)",
+        f"variable suction equal v_Pnow*{area_mm2 * 1e-6:.9g}*(v_cubetop>"
+        f"{model.insert_depth_m - SEAL_TRAVEL_BEADS * model.diameter_m:.9g})",
         "variable cfz equal f_cube[3]+v_suction",
     ]
 

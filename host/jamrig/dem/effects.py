@@ -12,8 +12,8 @@ only says how each acts on the deck:
   own atom type) falls as exp(-(p - onset) / decay) above the onset, per setpoint; from loss_at_top the decay is the
   one that loses that fraction at the campaign's highest setpoint;
 - seal_suction (sealed_area_mm2, optional onset_kpa): the sealed membrane pulls the cube into the bed with
-  membrane pressure x sealed area while the cube's top face is inside the container, a force between membrane and
-  cube that no grain carries. The area is the full sealed area from zero vacuum, or, with an onset, grows linearly
+  membrane pressure x sealed area until it peels off (deck.SEAL_TRAVEL_BEADS of pull-out), a force between
+  membrane and cube that no grain carries. The area is the full sealed area from zero vacuum, or, with an onset, grows linearly
   from the onset to the highest setpoint;
 - packing_history (no parameter): each insertion seed's cycles run one after another on the same bed, in the
   campaign's setpoint order (each pressure run starts from the previous cycle's restart file, vented with the cube

@@ -33,6 +33,7 @@ OUT_PUMP, OUT_VALVE, OUT_VENT_OPEN, OUT_MOTOR, OUT_FAST, OUT_LED = 1, 2, 4, 8, 1
 IN_LIMIT, IN_ESTOP, IN_CONVERSION, IN_QUIT = 1, 2, 4, 128
 EV_VENT_OPENED, EV_HX711_READ, EV_SAFE = 1, 2, 4
 CONTROL_EVERY = 16  # ticks between two looks at the command pipe
+PACE_EVERY = 8  # ticks between two looks at the wall clock
 VACUUM_LOG_TICKS = 120_000  # two emulated minutes of applied sensor readings
 
 # NXP MPXV6115V on the Uno's A0 (hardware/pins.toml): 4600 mV at 0 Pa vacuum, 200 mV at 115 kPa.
@@ -62,6 +63,7 @@ class Bridge:
         rig = RigParams(**setup["rig"])
         effects = pickle.loads(base64.b64decode(setup["effects"]))
         self.plant = Plant(rig, effects, int(setup["seed"]), dt_s=0.001)
+        self.max_speed = float(setup.get("max_speed", 1.0))  # emulated s per wall s at most
         master, slave = os.openpty()
         tty.setraw(slave)
         self.port = os.ttyname(slave)
@@ -123,6 +125,16 @@ class Bridge:
             self._last_safe_cycle = safe_cycle
             self.safe_entries.append({"cycle": safe_cycle, "delim_cycle": delim_cycle, "tick": tick})
         self.tick = tick + 1
+        if self.tick % PACE_EVERY == 0:
+            self._pace()
+
+    def _pace(self) -> None:
+        """Hold the emulation back to max_speed x the wall clock (the firmware sleeps between interrupts, which
+        the emulator skips at once)."""
+        assert self.started_wall is not None
+        ahead_s = self.started_wall + self.tick / 1000.0 / self.max_speed - time.monotonic()
+        if ahead_s > 0.0:
+            time.sleep(ahead_s)
 
     def first_above(self, pa: int, before_cycle: int) -> int | None:
         """Start cycle of the run of readings above pa that ends at before_cycle (None: no such run)."""

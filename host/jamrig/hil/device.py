@@ -24,6 +24,15 @@ from jamrig.sim.plant import PlantFaults
 TICK_CYCLES = 16000  # emulated cycles per millisecond (16 MHz)
 
 
+def default_max_speed() -> float:
+    """The fastest the emulated clock may run against the wall: the host keeps the link alive on the wall clock
+    (a HEARTBEAT every `keepalive_s`), the firmware's watchdog counts emulated time, so at this speed the default
+    watchdog still receives the five keepalives the link's timing promises it."""
+    from jamrig.link.link import DEFAULT_TIMING
+
+    return DEFAULT_TIMING.watchdog_s / 5.0 / DEFAULT_TIMING.keepalive_s
+
+
 class HilError(RuntimeError):
     """The harness or the plant bridge failed; the message carries the tail of their log."""
 
@@ -36,7 +45,12 @@ class HilDevice:
     """
 
     def __init__(self, rig: RigParams | None = None, effects: Effects | None = None, seed: int = 0,
-                 built: Built | None = None) -> None:
+                 built: Built | None = None, max_speed: float | None = None) -> None:
+        """max_speed: emulated s per wall s at most (None: `default_max_speed()`); the firmware idles between
+        interrupts, so the emulator would otherwise outrun the host's wall-clock keepalive."""
+        if max_speed is not None and not max_speed > 0:
+            raise ValueError(f"max_speed {max_speed!r}: must be > 0")
+        self.max_speed = default_max_speed() if max_speed is None else float(max_speed)
         self.rig = rig if rig is not None else RigParams()
         self.effects = effects if effects is not None else Effects()
         self.seed = seed
@@ -56,7 +70,8 @@ class HilDevice:
         fd, log = tempfile.mkstemp(prefix="bridge-", suffix=".log", dir=BUILD_DIR / "logs")
         self._log_path = Path(log)
         setup = {"harness": str(built.harness), "elf": str(built.elf), "rig": dataclasses.asdict(self.rig),
-                 "effects": base64.b64encode(pickle.dumps(self.effects)).decode(), "seed": self.seed}
+                 "effects": base64.b64encode(pickle.dumps(self.effects)).decode(), "seed": self.seed,
+                 "max_speed": self.max_speed}
         env = dict(os.environ)
         self._proc = subprocess.Popen([sys.executable, "-m", "jamrig.hil.bridge"], stdin=subprocess.PIPE,
                                       stdout=subprocess.PIPE, stderr=fd, env=env)

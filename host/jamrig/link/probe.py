@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import serial
 from cobs import cobs
 
+from jamrig.link.link import DEFAULT_TIMING
 from jamrig.protocol import messages as m
 from jamrig.protocol.frame import Frame, FrameError, FrameReassembler, crc16, encode_frame
 
@@ -41,10 +42,12 @@ class Received:
 class Probe:
     """Sends commands with increasing sequence numbers; collects replies, events and samples.
 
-    heartbeat_s: a HEARTBEAT is sent whenever nothing was sent for that long (None: never).
+    heartbeat_s: a HEARTBEAT is sent whenever nothing was sent for that long (None: never); by default the
+    link's own keepalive.
     """
 
-    def __init__(self, port: str, heartbeat_s: float | None = 0.3, baudrate: int = 115200) -> None:
+    def __init__(self, port: str, heartbeat_s: float | None = DEFAULT_TIMING.keepalive_s,
+                 baudrate: int = 115200) -> None:
         self.ser = serial.serial_for_url(port, baudrate=baudrate, timeout=0.01)
         self.reasm = FrameReassembler()
         self.seq = 0
