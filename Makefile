@@ -28,8 +28,12 @@ include tests/cpp/cpp.mk
 include firmware/firmware.mk
 include tests/hil/hil.mk
 
+# Test files on PYTEST_WORKERS processes (pytest-xdist, one file per worker so module fixtures run once); many
+# tests wait on emulated or simulated devices rather than compute, so more workers than cores pay. The DEM files
+# (LIGGGHTS runs, the longest) are handed out first.
+PYTEST_WORKERS ?= 4
 pytest: setup
-	$(VENV)/bin/pytest -q
+	$(VENV)/bin/pytest -q -n $(PYTEST_WORKERS) --dist loadfile tests/dem tests
 
 test: setup check-generated lint $(TEST_TARGETS) pytest
 

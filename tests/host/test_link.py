@@ -53,7 +53,9 @@ def test_faulty_port_injects_at_the_requested_rate() -> None:
     received = b""
     for i in range(0, len(data), 1000):  # loop:// holds only 4 KiB
         port.write(data[i : i + 1000])
-        received += loop.read(1000)
+        want, deadline = len(received) + len(data[i : i + 1000]), time.monotonic() + 10.0
+        while len(received) < want and time.monotonic() < deadline:  # a loaded machine hands it over in pieces
+            received += loop.read(want - len(received))
     assert 0.007 * len(data) < port.counts.flipped < 0.013 * len(data)
     assert len(received) == len(data)
     assert sum(a != b for a, b in zip(received, data, strict=True)) == port.counts.flipped
