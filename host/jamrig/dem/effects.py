@@ -13,8 +13,8 @@ only says how each acts on the deck:
   one that loses that fraction at the campaign's highest setpoint;
 - seal_suction (sealed_area_mm2, optional onset_kpa): the sealed membrane pulls the cube into the bed with
   membrane pressure x sealed area until it peels off (deck.SEAL_TRAVEL_BEADS of pull-out), a force between
-  membrane and cube that no grain carries. The area is the full sealed area from zero vacuum, or, with an onset, grows linearly
-  from the onset to the highest setpoint;
+  membrane and cube that no grain carries. The area is the full sealed area from zero vacuum, or, with an
+  onset, grows linearly from the onset to the highest setpoint;
 - packing_history (no parameter): each insertion seed's cycles run one after another on the same bed, in the
   campaign's setpoint order (each pressure run starts from the previous cycle's restart file, vented with the cube
   back in), so any memory of earlier vacuum is the grains' own; reconcile's gain or memory parameters are not used.
