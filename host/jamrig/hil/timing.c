@@ -23,6 +23,7 @@
 #include <time.h>
 
 #include "avr_adc.h"
+#include "avr_extint.h"
 #include "avr_ioport.h"
 #include "avr_uart.h"
 #include "sim_avr.h"
@@ -168,6 +169,11 @@ static void load_script(const char *path) {
 static uint16_t opcode_at(avr_flashaddr_t pc) { return (uint16_t)(g->flash[pc] | (g->flash[pc + 1] << 8)); }
 
 
+static void skip_sleep(struct avr_t *avr, avr_cycle_count_t how_long) {
+  (void)avr;
+  (void)how_long;
+}
+
 int main(int argc, char **argv) {
   if (argc < 6) {
     fprintf(stderr, "usage: %s firmware.elf seconds script tx.bin events.txt [quiet]\n", argv[0]);
@@ -188,6 +194,11 @@ int main(int argc, char **argv) {
   g = avr_make_mcu_by_name("atmega328p");
   if (!g) return 2;
   avr_init(g);
+  // As in harness.c: idle cycles pass at once (simavr's default paces a sleeping AVR to the wall clock), and
+  // no per-cycle polling of the idle-low INT0/INT1 pins (the firmware enables no external interrupt).
+  g->sleep = skip_sleep;
+  avr_extint_set_strict_lvl_trig(g, 0, 0);
+  avr_extint_set_strict_lvl_trig(g, 1, 0);
   g->frequency = F_CPU;
   g->vcc = g->avcc = g->aref = 5000;
   avr_load_firmware(g, &fw);
