@@ -13,6 +13,7 @@
 #include <simavr/avr_uart.h>
 #include <simavr/sim_avr.h>
 #include <simavr/sim_elf.h>
+#include "simavr_idle.h"
 #include "simavr_input.h"
 
 static avr_t* g;
@@ -64,6 +65,7 @@ int main(int argc, char** argv) {
   double seconds = atof(argv[3]);
   g = avr_make_mcu_by_name("atmega328p");
   avr_init(g);
+  simavr_idle_setup(g);
   g->frequency = 16000000;
   g->avcc = g->aref = 5000;
   avr_load_firmware(g, &f);

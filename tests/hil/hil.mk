@@ -7,7 +7,7 @@ HIL_CFLAGS := -std=gnu11 -O2 -Wall -Wextra -Werror -I/usr/include/simavr
 .PHONY: hil-build hil-test
 TEST_TARGETS += hil-build
 
-$(HIL_BIN): $(HIL_SRC)
+$(HIL_BIN): $(HIL_SRC) firmware/tools/simavr_idle.h
 	@mkdir -p $(@D)
 	cc $(HIL_CFLAGS) -o $@ $< -lsimavr
 

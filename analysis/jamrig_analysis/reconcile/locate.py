@@ -211,8 +211,7 @@ def detection_limit(al: Aligned) -> pd.DataFrame:
     d = z_flag * np.sqrt(v_real + np.diag(cov_sim))
     grip = np.maximum(al.curve.force_n(sp) - al.curve.no_grip_n, 0.0)
     keep = sp > VENTED_KPA
-    with np.errstate(divide="ignore"):
-        share = np.where(grip > 0, d / np.where(grip > 0, grip, 1.0), np.inf)
+    share = np.where(grip > 0, d / np.where(grip > 0, grip, 1.0), np.inf)
     return pd.DataFrame({"setpoint_kpa": sp[keep], "repeats": n[keep], "detectable_n": d[keep],
                          "grip_n": grip[keep], "share_of_grip": share[keep]})
 

@@ -20,7 +20,7 @@ def safety_figures(heartbeat_timeout_ms: int = 500) -> list[Figure]:
     built = ensure_built()
     # emulated-time figures: real time, so that a 500 ms watchdog is fed by the wall-clock heartbeats as on a board
     with HilDevice(RigParams(contact_depth_mm=3.0, start_position_mm=2.0), seed=5, built=built, max_speed=1.0) as dev:
-        probe = Probe(dev.port, heartbeat_s=0.1)
+        probe = Probe(dev.port)
         try:
             probe.info()  # HELLO with this schema's hash opens the firmware's command gate
             timings = [abort_to_vent(dev, probe), heartbeat_to_safe(dev, probe, heartbeat_timeout_ms),

@@ -262,21 +262,26 @@ class DemModel:
 
 
 @dataclass(frozen=True)
-class _TopRegion(WallForceRegion):
-    """A WallForceRegion whose z top is a deck expression (the measured bed top)."""
+class _ZExprRegion(WallForceRegion):
+    """A WallForceRegion whose z bounds given as NaN are deck expressions (e.g. the measured bed top)."""
 
-    top_expr: str = ""
+    lo_z_expr: str = ""
+    hi_z_expr: str = ""
 
     def deck_lines(self, pressure_var: str = "P") -> list[str]:
         lines = super().deck_lines(pressure_var)
-        lines[0] = lines[0].replace(" nan units box", f" {self.top_expr} units box")
+        words = lines[0].split(" ")  # region NAME block x0 x1 y0 y1 z0 z1 units box
+        for i, expr in ((7, self.lo_z_expr), (8, self.hi_z_expr)):
+            if words[i] == "nan":
+                words[i] = expr
+        lines[0] = " ".join(words)
         return lines
 
 
 def _with_top(r: WallForceRegion, top: str) -> WallForceRegion:
     if not math.isnan(r.hi_m[2]):
         return r
-    return _TopRegion(r.name, r.lo_m, r.hi_m, r.direction, r.area, top_expr=top)
+    return _ZExprRegion(r.name, r.lo_m, r.hi_m, r.direction, r.area, hi_z_expr=top)
 
 
 def build_model(campaign: Campaign, scale: DemScale, seeds: int | None = None,
@@ -376,10 +381,10 @@ def _physics(model: DemModel, cube_factor: float = 1.0) -> list[str]:
         "pair_coeff * *",
         f"timestep {model.timestep_s:.6g}",
         f"fix gravity all gravity {GRAVITY_M_S2:g} vector 0 0 -1",
-        f"fix wall_xlo all wall/gran model hertz tangential history primitive type 2 xplane {-a:.9g}",
-        f"fix wall_xhi all wall/gran model hertz tangential history primitive type 2 xplane {a:.9g}",
-        f"fix wall_ylo all wall/gran model hertz tangential history primitive type 2 yplane {-a:.9g}",
-        f"fix wall_yhi all wall/gran model hertz tangential history primitive type 2 yplane {a:.9g}",
+        f"fix wall_xlo all wall/gran model hertz tangential history primitive type {CONTAINER_TYPE} xplane {-a:.9g}",
+        f"fix wall_xhi all wall/gran model hertz tangential history primitive type {CONTAINER_TYPE} xplane {a:.9g}",
+        f"fix wall_ylo all wall/gran model hertz tangential history primitive type {CONTAINER_TYPE} yplane {-a:.9g}",
+        f"fix wall_yhi all wall/gran model hertz tangential history primitive type {CONTAINER_TYPE} yplane {a:.9g}",
     ]
 
 
@@ -435,12 +440,12 @@ def settle_deck(model: DemModel, seed_index: int, history: str = "history.txt",
         f"region domain block {lo[0]:.9g} {hi[0]:.9g} {lo[1]:.9g} {hi[1]:.9g} {lo[2]:.9g} {hi[2]:.9g} units box",
         f"create_box {N_TYPES} domain",
         *_physics(model),
-        "fix bottom all mesh/surface file bottom.stl type 2",
+        f"fix bottom all mesh/surface file bottom.stl type {CONTAINER_TYPE}",
         f"fix cube all mesh/surface/stress file cube.stl type {CUBE_TYPE}",
         "fix walls all wall/gran model hertz tangential history mesh n_meshes 2 meshes bottom cube limitForce on",
         f"region insert block {-a + r:.9g} {a - r:.9g} {-a + r:.9g} {a - r:.9g} 0 {model.insert_height_m:.9g} "
         "units box",
-        f"fix pts all particletemplate/sphere {insertion_seed(100)} atom_type 1 density constant "
+        f"fix pts all particletemplate/sphere {insertion_seed(100)} atom_type {BEAD_TYPE} density constant "
         f"{model.bed.density_kg_m3:g} radius constant {r:.9g}",
         f"fix pdd all particledistribution/discrete {insertion_seed(101)} 1 pts 1.0",
         f"fix ins all insert/pack seed {seed} distributiontemplate pdd vel constant 0 0 {-model.insert_speed_m_s:g} "
@@ -493,10 +498,9 @@ def _recycle_lines(model: DemModel, pressurised: bool, restart: str, out_end_ste
             f"variable vtop_lo equal ${{vtop0}}+{model.radius_m - t:.9g}",
             "unfix walls", "unfix plate",
             "fix walls all wall/gran model hertz tangential history mesh n_meshes 2 meshes bottom cube limitForce on",
-            *WallForceRegion("wf_vtop", (-a, -a, math.nan), (a, a, model.domain_hi_m[2]), (0.0, 0.0, -1.0),
-                             f"{model.container_edge_m**2:.9g}").deck_lines("P"),
+            *_ZExprRegion("wf_vtop", (-a, -a, math.nan), (a, a, model.domain_hi_m[2]), (0.0, 0.0, -1.0),
+                          f"{model.container_edge_m**2:.9g}", lo_z_expr="${vtop_lo}").deck_lines("P"),
         ]
-        lines[-5] = lines[-5].replace(" nan ", " ${vtop_lo} ")
     lines += [
         f"run {s.pressure}",
         f"run {s.hold}",
@@ -537,7 +541,7 @@ def pressure_deck(model: DemModel, setpoint_kpa: float, history: str = "history.
     lines += [
         f"read_restart {restart}",
         *_physics(model, cube_factor),
-        "fix bottom all mesh/surface file bottom.stl type 2",
+        f"fix bottom all mesh/surface file bottom.stl type {CONTAINER_TYPE}",
         f"fix cube all mesh/surface/stress file cube.stl type {CUBE_TYPE} move 0 0 {model.insert_depth_m:.9g}",
     ]
     pressurised = p_pa > 0.0
@@ -548,7 +552,7 @@ def pressure_deck(model: DemModel, setpoint_kpa: float, history: str = "history.
             "variable zcm0 equal xcm(all,z)",
             "variable bedh equal 2*${zcm0}",
             f"variable plate_z equal ${{bedtop}}+{0.1 * r:.9g}",
-            f"fix plate all mesh/surface/stress/servo file plate.stl type 2 move 0 0 ${{plate_z}} "
+            f"fix plate all mesh/surface/stress/servo file plate.stl type {CONTAINER_TYPE} move 0 0 ${{plate_z}} "
             f"com 0 0 ${{plate_z}} ctrlPV force axis 0 0 1 target_val {-p_pa * model.container_edge_m**2:.9g} "
             f"vel_max {SERVO_SPEED_M_S:g} kp {SERVO_KP:g}",
             "fix walls all wall/gran model hertz tangential history mesh n_meshes 3 meshes bottom cube plate "

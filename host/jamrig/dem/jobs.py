@@ -38,14 +38,19 @@ class Job:
     after: str | None = None  # the settle job of this seed (its history opens the cycle's traces)
     restart_from: str | None = None  # the job whose restart file this one reads (the settle job, or the previous
     # cycle on a reused bed)
-    stage: int = 0  # jobs of one stage run side by side once the previous stage has finished
     bed_cycle: int = 0  # place of this cycle on its bed (0: the first, or a fresh bed)
     writes_restart: bool = False  # a later cycle reuses this one's bed
+
+    @property
+    def stage(self) -> int:
+        """Jobs of one stage run side by side once the previous stage has finished: 0 the settle runs, then the
+        pressure runs by their place on their bed."""
+        return 0 if self.kind == "settle" else 1 + self.bed_cycle
 
 
 def plan_jobs(model: DemModel) -> list[Job]:
     """Every job of the campaign in an order that runs: each seed's settle before its pressure runs, and on a
-    reused bed each cycle after the one before it (stage 1 + its place in the seed's sequence)."""
+    reused bed each cycle after the one before it."""
     jobs = []
     index = 0
     n_sp = len(model.setpoints_kpa)
@@ -57,11 +62,11 @@ def plan_jobs(model: DemModel) -> list[Job]:
             index += 1
             folder = f"{settle}/p{index:04d}"
             if model.consecutive:
-                jobs.append(Job(folder, "pressure", k, insertion_seed(k), sp, index, settle, previous, 1 + i, i,
+                jobs.append(Job(folder, "pressure", k, insertion_seed(k), sp, index, settle, previous, i,
                                 writes_restart=i < n_sp - 1))
                 previous = folder
             else:
-                jobs.append(Job(folder, "pressure", k, insertion_seed(k), sp, index, settle, settle, 1))
+                jobs.append(Job(folder, "pressure", k, insertion_seed(k), sp, index, settle, settle))
     return jobs
 
 

@@ -63,7 +63,7 @@ class Bridge:
         rig = RigParams(**setup["rig"])
         effects = pickle.loads(base64.b64decode(setup["effects"]))
         self.plant = Plant(rig, effects, int(setup["seed"]), dt_s=0.001)
-        self.max_speed = float(setup.get("max_speed", 1.0))  # emulated s per wall s at most
+        self.max_speed = float(setup["max_speed"])  # emulated s per wall s at most
         master, slave = os.openpty()
         tty.setraw(slave)
         self.port = os.ttyname(slave)

@@ -11,6 +11,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[3]
 HARNESS_SRC = Path(__file__).resolve().parent / "harness.c"
+HARNESS_DEPS = (HARNESS_SRC, REPO / "firmware" / "tools" / "simavr_idle.h")
 BUILD_DIR = REPO / "build" / "hil"
 HARNESS_BIN = BUILD_DIR / "harness"
 FIRMWARE_ELF = REPO / "firmware" / "build" / "uno" / "firmware.elf"
@@ -40,8 +41,8 @@ def _quiet(what: str) -> None:
 
 
 def build_harness(say: Callable[[str], None] = _quiet) -> Path:
-    """Compiles harness.c into build/hil/harness when the binary is missing or older than the source."""
-    if HARNESS_BIN.exists() and HARNESS_BIN.stat().st_mtime >= HARNESS_SRC.stat().st_mtime:
+    """Compiles harness.c into build/hil/harness when the binary is missing or older than its sources."""
+    if HARNESS_BIN.exists() and HARNESS_BIN.stat().st_mtime >= max(d.stat().st_mtime for d in HARNESS_DEPS):
         return HARNESS_BIN
     say("hil: compiling the simavr harness (a few seconds) ...")
     if not Path(SIMAVR_INCLUDE, "sim_avr.h").exists():

@@ -20,11 +20,11 @@
 #include <unistd.h>
 
 #include "avr_adc.h"
-#include "avr_extint.h"
 #include "avr_ioport.h"
 #include "avr_uart.h"
 #include "sim_avr.h"
 #include "sim_elf.h"
+#include "../../../firmware/tools/simavr_idle.h"
 
 DEFINE_FIFO(uint16_t, uart_fifo);
 
@@ -253,21 +253,6 @@ static avr_cycle_count_t feed_rx(struct avr_t *avr, avr_cycle_count_t when, void
   return when + period;
 }
 
-// simavr's default paces a sleeping AVR to the wall clock (usleep); the tick loop is the clock here.
-static void skip_sleep(struct avr_t *avr, avr_cycle_count_t how_long) {
-  (void)avr;
-  (void)how_long;
-}
-
-// The firmware enables no external interrupt, but INT0 (e-stop) and INT1 (DIR) idle low, and simavr polls a
-// low "level-triggered" pin every cycle from the moment it goes low until it goes high, enabled or not:
-// that costs more than the firmware itself and keeps the idle sleep from skipping anything. simavr's reset
-// (a watchdog one included) turns the polling back on, so the tick loop says it again.
-static void no_level_polling(void) {
-  avr_extint_set_strict_lvl_trig(g_avr, 0, 0);
-  avr_extint_set_strict_lvl_trig(g_avr, 1, 0);
-}
-
 static avr_uart_t *find_uart(void) {
   for (avr_io_t *io = g_avr->io_port; io; io = io->next) {
     if (strcmp(io->kind, "uart") == 0 && ((avr_uart_t *)io)->name == '0') return (avr_uart_t *)io;
@@ -347,8 +332,7 @@ int main(int argc, char **argv) {
   g_avr->frequency = F_CPU;
   g_avr->vcc = g_avr->avcc = g_avr->aref = 5000;
   g_avr->log = 1;
-  g_avr->sleep = skip_sleep;  // the firmware's idle cycles pass at once; the plant keeps the clock
-  no_level_polling();         // before any pin is driven low
+  simavr_idle_setup(g_avr);  // before any pin is driven low; the plant's ticks keep the clock
 
   g_uart = find_uart();
   if (!g_uart) {
@@ -397,7 +381,7 @@ int main(int argc, char **argv) {
       }
     }
 
-    no_level_polling();
+    simavr_idle_setup(g_avr);  // again: simavr's reset (a watchdog one) turns the level polling back on
     g_steps = 0;
     g_events = 0;
     g_rx_count = g_tx_count = 0;

@@ -23,11 +23,11 @@
 #include <time.h>
 
 #include "avr_adc.h"
-#include "avr_extint.h"
 #include "avr_ioport.h"
 #include "avr_uart.h"
 #include "sim_avr.h"
 #include "sim_elf.h"
+#include "../../../firmware/tools/simavr_idle.h"
 #include "../../../firmware/tools/simavr_input.h"
 
 DEFINE_FIFO(uint16_t, uart_fifo);
@@ -169,11 +169,6 @@ static void load_script(const char *path) {
 static uint16_t opcode_at(avr_flashaddr_t pc) { return (uint16_t)(g->flash[pc] | (g->flash[pc + 1] << 8)); }
 
 
-static void skip_sleep(struct avr_t *avr, avr_cycle_count_t how_long) {
-  (void)avr;
-  (void)how_long;
-}
-
 int main(int argc, char **argv) {
   if (argc < 6) {
     fprintf(stderr, "usage: %s firmware.elf seconds script tx.bin events.txt [quiet]\n", argv[0]);
@@ -194,11 +189,7 @@ int main(int argc, char **argv) {
   g = avr_make_mcu_by_name("atmega328p");
   if (!g) return 2;
   avr_init(g);
-  // As in harness.c: idle cycles pass at once (simavr's default paces a sleeping AVR to the wall clock), and
-  // no per-cycle polling of the idle-low INT0/INT1 pins (the firmware enables no external interrupt).
-  g->sleep = skip_sleep;
-  avr_extint_set_strict_lvl_trig(g, 0, 0);
-  avr_extint_set_strict_lvl_trig(g, 1, 0);
+  simavr_idle_setup(g);  // emulated cycles only: idle cycles pass at once
   g->frequency = F_CPU;
   g->vcc = g->avcc = g->aref = 5000;
   avr_load_firmware(g, &fw);

@@ -16,7 +16,7 @@ from jamrig.protocol import messages as m
 from jamrig.protocol.frame import Frame, FrameError, FrameReassembler, encode_frame
 
 TIMING_SRC = Path(__file__).resolve().parent / "timing.c"
-TIMING_DEPS = (TIMING_SRC, REPO / "firmware" / "tools" / "simavr_input.h")
+TIMING_DEPS = (TIMING_SRC, *(REPO / "firmware" / "tools" / h for h in ("simavr_input.h", "simavr_idle.h")))
 TIMING_BIN = BUILD_DIR / "timing"
 F_CPU = 16_000_000
 PIN_PUMP, PIN_VENT = 2, 4  # PORTB bits (vent: low = open)
