@@ -53,6 +53,9 @@ def test_kill_at_random_moments_then_resume(tmp_path: Path) -> None:
     for _ in range(10):
         proc = jamrig("run", str(campaign), "--backend", "sim", "--out", str(out)) if first else \
             jamrig("run", "--resume", str(out))
+        deadline = time.monotonic() + 60.0  # a loaded machine may take seconds to start Python and open the file
+        while first and not out.exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
         time.sleep(rng.uniform(0.3, 3.0))
         if proc.poll() is None:
             proc.send_signal(signal.SIGKILL)
