@@ -49,7 +49,8 @@ bench: setup
 DEM_LOOP := $(BUILD)/dem-loop
 DEM_LOOP_SEEDS := 5
 DEM_LOOP_EFFECTS := jamming_threshold:threshold_kpa=50 pressure_offset:offset_kpa=15 pressure_leak:leak_rate_per_s=40 \
-  membrane_stretch:onset_kpa=10,loss_at_top=0.6 seal_suction:sealed_area_mm2=200 packing_history
+  membrane_stretch:onset_kpa=10,loss_at_top=0.6 seal_suction:sealed_area_mm2=200 packing_history \
+  frame_compliance:frame_stiffness_n_per_mm=10
 dem-loop: setup
 	@mkdir -p $(DEM_LOOP)
 	@test -f $(DEM_LOOP)/plain.h5 || $(VENV)/bin/jamrig dem examples/dem-loop.toml --out $(DEM_LOOP)/plain.h5 \

@@ -454,7 +454,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="put a reconcile effect into the DEM's pressure runs (repeatable): "
                          "pressure_offset:offset_kpa=V, jamming_threshold:threshold_kpa=V, "
                          "pressure_leak:leak_rate_per_s=V, membrane_stretch:onset_kpa=V,loss_at_top=V (or decay_kpa), "
-                         "seal_suction:sealed_area_mm2=V[,onset_kpa=V]")
+                         "seal_suction:sealed_area_mm2=V[,onset_kpa=V], frame_compliance:frame_stiffness_n_per_mm=V, "
+                         "packing_history")
     dm.add_argument("--effects-from", metavar="REPORT.json",
                     help="put the effects a reconcile report named, with their fitted parameters, into the DEM")
     dm.add_argument("--partition", default=None, help="slurm: partition to submit to (default: the cluster's)")

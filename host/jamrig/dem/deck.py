@@ -22,6 +22,7 @@ from jamrig.dem.effects import (
     applied_kpa,
     consecutive_cycles,
     cube_friction_factor,
+    frame_stiffness_n_per_m,
     leak_rate_per_s,
     sealed_area_mm2,
 )
@@ -45,6 +46,8 @@ SERVO_SPEED_M_S = 2.0  # vel_max; must stay below skin / (2 dt)
 HARD_PARTICLES_ABOVE_PA = 1e9  # LIGGGHTS refuses E above this without `hard_particles yes`
 FIRST_PRIME_SEED = 10007  # LIGGGHTS insertion seeds must be primes above 10000
 SEAL_TRAVEL_BEADS = 1.5  # seal_suction: pull-out travel (grain diameters) after which the membrane peels off the cube
+FRAME_SETTLE_FRACTION = 0.02  # frame_compliance: the frame's damper time constant, as a fraction of the pull-out
+FRAME_SNAP_SPEEDS = 10.0  # frame_compliance: the cube moves at most this many drive speeds faster or slower
 BEAD_TYPE, CONTAINER_TYPE, CUBE_TYPE = 1, 2, 3
 N_TYPES = 3
 
@@ -476,6 +479,39 @@ def _leak_lines(model: DemModel, p_pa: float, out_step: int) -> list[str]:
     return [f"variable P equal {p_pa:.9g}*exp(-{rate:.9g}*(step-{out_step})*{model.timestep_s:.9g})"]
 
 
+def _cube_out_lines(model: DemModel, out_step: int) -> list[str]:
+    """Phase 6's cube motion: with the drive (rigid), or hanging on it through the frame (frame_compliance).
+
+    The frame is a spring k with a damper c = k tau in parallel between drive and cube, the cube massless: the grains'
+    force on it (cfz) is balanced by the spring's preload F0 (what it held when the pull-out began), its stretch s
+    (drive travel minus cube travel) and the damper, so the cube moves at the drive's speed + (F0 + k s - cfz) / c,
+    settling to force balance within tau (FRAME_SETTLE_FRACTION of the pull-out, far faster than the lift), its speed
+    relative to the drive capped at FRAME_SNAP_SPEEDS drive speeds when the grains let go. The stretch is kept by two
+    fix ave/time: frame_rel holds this step's relative speed, frame_sum its running mean since the pull-out began,
+    which x steps x dt is the stretch the cube has when it next moves."""
+    v_d = model.cube_out_speed_m_s
+    k = frame_stiffness_n_per_m(list(model.effects))
+    if not math.isfinite(k):
+        return [f"fix cube_out all move/mesh mesh cube linear 0 0 {-v_d:.9g}"]
+    dt = model.timestep_s
+    c = k * FRAME_SETTLE_FRACTION * model.steps.cube_out * dt
+    cap = FRAME_SNAP_SPEEDS * v_d
+    return [
+        "variable frame_f0 equal ${cfz}",
+        f"variable frame_s equal -f_frame_sum*(step-{out_step}+1)*{dt:.9g}",
+        f"variable frame_raw equal (v_frame_f0+{k:.9g}*v_frame_s-v_cfz)/{c:.9g}",
+        f"variable frame_relnow equal v_frame_raw*(abs(v_frame_raw)<={cap:.9g})"
+        f"+{cap:.9g}*((v_frame_raw>{cap:.9g})-(v_frame_raw<-{cap:.9g}))",
+        "fix frame_rel all ave/time 1 1 1 v_frame_relnow",
+        "fix frame_sum all ave/time 1 1 1 f_frame_rel ave running",
+        f"variable frame_vz equal -({v_d:.9g}+f_frame_rel)",
+        "variable frame_zero equal 0",
+        "fix cube_out all move/mesh mesh cube linear/variable v_frame_zero v_frame_zero v_frame_vz",
+        "thermo_style custom step atoms ke f_cube[3] v_frame_s cpu",  # the frame's stretch in the log
+        "thermo_modify lost ignore norm no",
+    ]
+
+
 def _recycle_lines(model: DemModel, pressurised: bool, restart: str, out_end_step: int) -> list[str]:
     """After a cycle whose bed the next one reuses (the pull-out ended at out_end_step): stop printing; lift the cube
     back flush with the bottom (closing the hole, as the membrane over it does); vent, the pressure ramped to zero
@@ -484,9 +520,15 @@ def _recycle_lines(model: DemModel, pressurised: bool, restart: str, out_end_ste
     s = model.steps
     v_in = model.cube_in_speed_m_s
     close_v = (model.out_travel_m - model.insert_depth_m) / (model.close_steps * model.timestep_s)
-    lines = ["unfix history", "unfix cube_out",
-             f"fix cube_close all move/mesh mesh cube linear 0 0 {close_v:.9g}", f"run {model.close_steps}",
-             "unfix cube_close"]
+    lines = ["unfix history", "unfix cube_out"]
+    if math.isfinite(frame_stiffness_n_per_m(list(model.effects))):  # the cube lags the drive by the frame's stretch
+        lines += ["variable frame_s_end equal ${frame_s}", "unfix frame_sum", "unfix frame_rel",
+                  f"variable close_v equal {close_v:.9g}+${{frame_s_end}}/{model.close_steps * model.timestep_s:.9g}"]
+        close = "${close_v}"
+    else:
+        close = f"{close_v:.9g}"
+    lines += [f"fix cube_close all move/mesh mesh cube linear 0 0 {close}", f"run {model.close_steps}",
+              "unfix cube_close"]
     if pressurised:
         vent0 = out_end_step + model.close_steps
         a, t = model.container_edge_m / 2.0, model.wall_thickness_m
@@ -576,7 +618,7 @@ def pressure_deck(model: DemModel, setpoint_kpa: float, history: str = "history.
         f"variable phase equal {PHASE_CUBE_OUT}",
         *(_leak_lines(model, p_pa, s0 + s.pressure) if pressurised else []),
         *(model.cavity_region().deck_lines("P") if pressurised else []),
-        f"fix cube_out all move/mesh mesh cube linear 0 0 {-model.cube_out_speed_m_s:.9g}",
+        *_cube_out_lines(model, s0 + s.pressure),
         f"run {s.cube_out}",
     ]
     if write_restart is not None:

@@ -15,6 +15,10 @@ only says how each acts on the deck:
   membrane pressure x sealed area until it peels off (deck.SEAL_TRAVEL_BEADS of pull-out), a force between
   membrane and cube that no grain carries. The area is the full sealed area from zero vacuum, or, with an
   onset, grows linearly from the onset to the highest setpoint;
+- frame_compliance (frame_stiffness_n_per_mm): the cube hangs on its drive through the frame and load cell, a spring
+  of that stiffness (with a damper that lets it settle within deck.FRAME_SETTLE_FRACTION of the pull-out), so the
+  cube lags the drive by the spring's stretch while the grains hold it and catches up after the release; the
+  recorded position stays the drive's, the recorded force the cube's;
 - packing_history (no parameter): each insertion seed's cycles run one after another on the same bed, in the
   campaign's setpoint order (each pressure run starts from the previous cycle's restart file, vented with the cube
   back in), so any memory of earlier vacuum is the grains' own; reconcile's gain or memory parameters are not used.
@@ -36,6 +40,7 @@ DECK_FORMS: dict[str, tuple[tuple[str, ...], ...]] = {
     "pressure_leak": (("leak_rate_per_s",),),
     "membrane_stretch": (("onset_kpa", "decay_kpa"), ("onset_kpa", "loss_at_top")),
     "seal_suction": (("sealed_area_mm2", "onset_kpa"), ("sealed_area_mm2",)),
+    "frame_compliance": (("frame_stiffness_n_per_mm",),),
     "packing_history": ((),),
 }
 
@@ -80,6 +85,9 @@ def _check(name: str, params: dict[str, float], source: str) -> DemEffect:
             raise EffectError(f"{source}: {name} {p} = {v:g}: must be finite and >= 0")
     if used.get("decay_kpa", 1.0) <= 0.0:
         raise EffectError(f"{source}: {name} decay_kpa must be > 0")
+    if used.get("frame_stiffness_n_per_mm", 1.0) <= 0.0:
+        raise EffectError(f"{source}: {name} frame_stiffness_n_per_mm must be > 0 (a frame of no stiffness holds "
+                          "nothing)")
     if not used.get("loss_at_top", 0.0) < 1.0:
         raise EffectError(f"{source}: {name} loss_at_top = {used['loss_at_top']:g}: must be below 1 (a membrane that "
                           "loses all its friction has no finite decay)")
@@ -188,6 +196,13 @@ def sealed_area_mm2(effects: list[DemEffect], applied_kpa_: float, top_kpa: floa
         elif applied_kpa_ >= onset:
             area += full
     return area
+
+
+def frame_stiffness_n_per_m(effects: list[DemEffect]) -> float:
+    """Stiffness of the frame between the cube and its drive (inf without frame_compliance: a rigid drive)."""
+    compliance = sum(1.0 / (e.params["frame_stiffness_n_per_mm"] * 1000.0) for e in effects
+                     if e.name == "frame_compliance")
+    return 1.0 / compliance if compliance > 0.0 else math.inf
 
 
 def consecutive_cycles(effects: list[DemEffect]) -> bool:
