@@ -220,8 +220,7 @@ def gen_python(s: sch.Schema) -> str:
                 f"        if rest < 0 or rest % {item}.SIZE or rest // {item}.SIZE > cls.MAX_ITEMS:",
                 "            raise LengthError(len(p))",
                 "        v = cls._S.unpack_from(p)",
-                f"        items = tuple({item}.unpack_from(p, n + i * {item}.SIZE)"
-                f" for i in range(rest // {item}.SIZE))",
+                f"        items = tuple([{item}(*t) for t in {item}._S.iter_unpack(memoryview(p)[n:])])",
                 f"        return cls({build}, {tail.name}=items)",
             ]
         else:

@@ -63,7 +63,9 @@ def decode_figures() -> list[Figure]:
 
 
 def cpu_figure(seconds: float = 5.0) -> Figure:
-    """Feeds a pty at the full 1 Mbaud byte rate into a Link and measures the process CPU time."""
+    """Feeds a pty at the full 1 Mbaud byte rate into a Link and measures the CPU time of its reader thread (the
+    thread's own clock: the feeder thread in the same process, and the pty's kernel work it causes, are not the
+    host's cost on a real serial port)."""
     master, slave = os.openpty()
     tty.setraw(slave)
     tty.setraw(master)
@@ -75,26 +77,20 @@ def cpu_figure(seconds: float = 5.0) -> Figure:
                               daemon=True)
     time.sleep(0.2)
     feeder.start()
-    t0 = time.monotonic()
-    cpu0 = time.process_time()
+    time.sleep(0.2)  # past the first frames
+    reader_clock = time.pthread_getcpuclockid(link.reader_thread_id)
+    frames0, t0, cpu0 = link.stats.frames_ok, time.monotonic(), time.clock_gettime(reader_clock)
     time.sleep(seconds)
-    cpu1 = time.process_time()
-    wall = time.monotonic() - t0
+    cpu1, wall = time.clock_gettime(reader_clock), time.monotonic() - t0
+    frames = link.stats.frames_ok - frames0
     stop.set()
     feeder.join()
-    frames = link.stats.frames_ok
     link.close()
     os.close(master)
-    # process CPU includes the feeder thread: measure the feeder alone (into /dev/null) and subtract
-    null = os.open(os.devnull, os.O_WRONLY)
-    c0, t1 = time.process_time(), time.monotonic()
-    _pace(lambda c: os.write(null, c), stream, bytes_per_s, lambda: time.monotonic() - t1 > seconds)
-    feeder_cpu = time.process_time() - c0
-    os.close(null)
-    frac = max(0.0, (cpu1 - cpu0) - feeder_cpu) / wall
+    frac = (cpu1 - cpu0) / wall
     return Figure("host CPU at the maximum link rate (1 Mbaud, reader thread)", frac, "core",
                   "10 % of one core", 0.10, "<= 0.10", met=at_most(frac, 0.10),
-                  note=f"{frames / wall:.0f} frames/s received; feeder CPU subtracted")
+                  note=f"{frames / wall:.0f} frames/s received; the reader thread's own CPU clock")
 
 
 def _pace(write: Callable[[bytes], object], stream: bytes, bytes_per_s: float, done: Callable[[], bool]) -> None:

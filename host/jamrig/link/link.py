@@ -93,6 +93,15 @@ class LinkTiming:
             raise ValueError("link timings inconsistent with the watchdog: " + "; ".join(problems))
 
 
+# While bytes stream in (the last came less than READ_STREAMING_GAP_S ago), the reader waits READ_COALESCE_S after a
+# short read for more (a full 1 Mbaud line brings 200 B in that time; a USB serial adapter delivers in 1 ms packets
+# anyway) and takes them in one read: a streaming line costs a few hundred reads a second instead of one per handful
+# of bytes, and a reply within the stream arrives at most that much later. The first bytes after a quiet line (a
+# reply with nothing streaming) are taken at once.
+READ_COALESCE_S = 0.002
+READ_STREAMING_GAP_S = 0.01
+READ_BATCH_BYTES = 256  # a read of at least this much was a backlog: read again at once
+
 DEFAULT_TIMING = LinkTiming.for_watchdog(contract.DEFAULT_CONFIG.heartbeat_timeout_ms / 1000.0)
 
 
@@ -212,6 +221,13 @@ class Link:
         return (self._next_sample - self.first_sample_counter) & 0xFFFFFFFF
 
     @property
+    def reader_thread_id(self) -> int:
+        """The reader thread's identifier (`threading.get_ident` form), e.g. for its CPU clock."""
+        ident = self._reader.ident
+        assert ident is not None  # started in __init__
+        return ident
+
+    @property
     def alive(self) -> bool:
         return not self._closed.is_set() and self._error is None
 
@@ -258,6 +274,12 @@ class Link:
         while not self._closed.is_set():
             try:
                 chunk = self.port.read(max(1, getattr(self.port, "in_waiting", 0) or 1))
+                streaming = time.monotonic() - self.last_rx_host_t_s < READ_STREAMING_GAP_S
+                if chunk and streaming and len(chunk) < READ_BATCH_BYTES:  # let the stream's next bytes arrive
+                    time.sleep(READ_COALESCE_S)
+                    more = getattr(self.port, "in_waiting", 0)
+                    if more:
+                        chunk += self.port.read(more)
             except (OSError, serial.SerialException, TypeError, AttributeError) as exc:
                 if not self._closed.is_set():
                     self._error = exc

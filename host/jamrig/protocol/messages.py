@@ -717,7 +717,7 @@ class Samples:
         if rest < 0 or rest % Sample.SIZE or rest // Sample.SIZE > cls.MAX_ITEMS:
             raise LengthError(len(p))
         v = cls._S.unpack_from(p)
-        items = tuple(Sample.unpack_from(p, n + i * Sample.SIZE) for i in range(rest // Sample.SIZE))
+        items = tuple([Sample(*t) for t in Sample._S.iter_unpack(memoryview(p)[n:])])
         return cls(first_counter=v[0], dropped_total=v[1], samples=items)
 
 
