@@ -30,10 +30,10 @@ include tests/hil/hil.mk
 
 # Test files on PYTEST_WORKERS processes (pytest-xdist, one file per worker so module fixtures run once); many
 # tests wait on emulated or simulated devices rather than compute, so more workers than cores pay. The DEM files
-# (LIGGGHTS runs, the longest) are handed out first.
+# (LIGGGHTS runs, the longest) are handed out first. The 30 slowest tests are listed at the end.
 PYTEST_WORKERS ?= 4
 pytest: setup
-	$(VENV)/bin/pytest -q -n $(PYTEST_WORKERS) --dist loadfile tests/dem tests
+	$(VENV)/bin/pytest -q -n $(PYTEST_WORKERS) --dist loadfile --durations=30 tests/dem tests
 
 test: setup check-generated lint $(TEST_TARGETS) pytest
 

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from jamrig_analysis.io import from_frames
 from jamrig_analysis.reconcile.align import sim_curve
@@ -87,3 +88,27 @@ def test_within_setpoint_history_test_finds_a_previous_cycle_dependence():
     z0, _ = within_setpoint_z(cycles, 0.3 * sp * noise, prev)
     z1, _ = within_setpoint_z(cycles, 0.3 * sp * (noise + 0.012 * (prev - sp)), prev)
     assert abs(z0) < 3.0 and z1 > 4.0
+
+
+def _bed_rise(frame_n_per_mm: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """Drive position and force of one lift: a preloaded bed whose grip stiffens then softens (a nonlinear curve
+    of the cube's own travel), hung on the drive through a spring in series (None: a rigid drive)."""
+    travel_mm = np.linspace(0.0, 4.0, 801)
+    force_n = -6.0 + 14.0 * np.tanh(travel_mm / 1.5) ** 1.5
+    stretch = 0.0 if frame_n_per_mm is None else (force_n - force_n[0]) / frame_n_per_mm
+    return 20.0 - (travel_mm + stretch), force_n  # position falls as the drive lifts
+
+
+def test_a_frame_in_series_lowers_the_chord_stiffness_by_the_series_law_and_saturation_does_not():
+    from jamrig_analysis.reconcile.align import chord_levels_n, chord_stiffness
+
+    x_rigid, f = _bed_rise(None)
+    x_soft, f_soft = _bed_rise(4.0)
+    levels = chord_levels_n(f[0], f.max())
+    k_bed, k_real = chord_stiffness(x_rigid, f, levels), chord_stiffness(x_soft, f_soft, levels)
+    assert 1.0 / k_real == pytest.approx(1.0 / k_bed + 1.0 / 4.0, rel=1e-3)  # whatever the bed's curve
+    # a load cell that clips at -5 N and +7 N: between the same two forces inside that range the chord is the same
+    clipped = np.clip(f, -5.0, 7.0)
+    inside = chord_levels_n(-5.0, 7.0)
+    assert chord_stiffness(x_rigid, clipped, inside) == pytest.approx(chord_stiffness(x_rigid, f, inside), rel=1e-3)
+    assert np.isnan(chord_stiffness(x_rigid, f, (f[0] - 1.0, 0.0)))  # a level the lift starts above: not measured

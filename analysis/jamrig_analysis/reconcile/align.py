@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -26,7 +27,8 @@ FEATURE_COLUMNS: tuple[str, ...] = (
     "pre_force_slope_n_per_s",
     "post_release_force_n",
     "release_displacement_mm",
-    "stiffness_n_per_mm",
+    "force_lift_start_n",
+    "chord_stiffness_n_per_mm",
     "grip_stiffness_n_per_mm",
     "peak_plateau_fraction",
     "overshoot_kpa",
@@ -43,6 +45,34 @@ def _median_before(v: np.ndarray, i: int, n: int = EDGE_SAMPLES) -> float:
     """Median of the n samples up to and including sample i (the vacuum at the peak: once the bag lets go,
     a leak driven by the pull stops and the pump restores the vacuum)."""
     return float(np.median(v[max(i - n + 1, 0) : i + 1]))
+
+
+def _first_crossing_mm(x_rise: np.ndarray, f_rise: np.ndarray, level_n: float) -> float:
+    """Lift position where the force first reaches `level_n` (interpolated between samples); nan if it starts there
+    or never does."""
+    above = f_rise >= level_n
+    i = int(np.argmax(above))
+    if not above[i] or i == 0:
+        return float("nan")
+    a = (level_n - f_rise[i - 1]) / (f_rise[i] - f_rise[i - 1])
+    return float(x_rise[i - 1] + a * (x_rise[i] - x_rise[i - 1]))
+
+
+def chord_stiffness(x_rise: np.ndarray, f_rise: np.ndarray, levels_n: tuple[float, float]) -> float:
+    """Force difference between two levels over the lift travel between where the force first reaches each: the bed
+    and a frame in series each add their travel between two forces, whatever the bed's own force curve. `align`
+    takes both sides between the same two forces per setpoint, inside the range both reach, so a reading that
+    saturates outside it (at the preload or at the peak) leaves the chord alone."""
+    lo, hi = levels_n
+    if not hi > lo:
+        return float("nan")
+    travel = _first_crossing_mm(x_rise, f_rise, lo) - _first_crossing_mm(x_rise, f_rise, hi)
+    return (hi - lo) / travel if travel > 1e-9 else float("nan")
+
+
+def chord_levels_n(start_n: float, peak_n: float) -> tuple[float, float]:
+    """A quarter and three quarters of the way from the force at the lift's start to the peak."""
+    return start_n + 0.25 * (peak_n - start_n), start_n + 0.75 * (peak_n - start_n)
 
 
 def plateau_fraction(f_lift: np.ndarray, peak_n: float, noise_n: float) -> float:
@@ -77,8 +107,10 @@ def overshoot_kpa(p: np.ndarray, phase: np.ndarray) -> float:
     return float(med.max() - np.percentile(med[med.size // 2 :], 95))
 
 
-def trace_features(data: CampaignData) -> pd.DataFrame:
-    """Per-cycle trace-level quantities on physical axes (lift displacement, time in phase)."""
+def trace_features(data: CampaignData,
+                   chord_n: Callable[[float], tuple[float, float]] | None = None) -> pd.DataFrame:
+    """Per-cycle trace-level quantities on physical axes (lift displacement, time in phase). The chord stiffness is
+    taken between the forces `chord_n(setpoint)`, by default chord_levels_n of the cycle's own start and peak."""
     cyc = data.cycles.sort_values(["setpoint_kpa", "repeat"]).reset_index(drop=True)
     out = cyc[["setpoint_kpa", "repeat"]].copy()
     for c in FEATURE_COLUMNS:
@@ -111,8 +143,12 @@ def trace_features(data: CampaignData) -> pd.DataFrame:
         post = float(np.median(f[after])) if after.size >= 3 else np.nan
         rel = float(x[lift[0]] - x[k])
         fpk = float(f[k])
+        f_start = _median_before(f, lift[0] - 1) if lift[0] > 0 else float(f[lift[0]])  # what the frame held
         noise = float(cyc.loc[(cyc["setpoint_kpa"] == sp) & (cyc["repeat"] == rep), "noise_n"].iloc[0])
         gripped = sp > VENTED_KPA and fpk > GRIPPED_NOISE_MULTIPLE * max(noise, 1e-6)
+        levels = chord_n(float(sp)) if chord_n is not None else chord_levels_n(f_start, fpk)
+        first = max(int(lift[0]) - 1, 0)  # from the last sample before the lift (a stiff bed unloads at once)
+        chord = chord_stiffness(x[first : k + 1], f[first : k + 1], levels) if gripped else np.nan
         rise = lift[(lift <= k) & (f[lift] > 0.1 * fpk) & (f[lift] < 0.9 * fpk)] if gripped else lift[:0]
         k_grip = float(np.polyfit(x[lift[0]] - x[rise], f[rise], 1)[0]) if rise.size >= 5 else np.nan
         ambient = float(np.median(p[vented])) if vented.any() else np.nan
@@ -134,7 +170,8 @@ def trace_features(data: CampaignData) -> pd.DataFrame:
                 "pre_force_slope_n_per_s": slope,
                 "post_release_force_n": post,
                 "release_displacement_mm": rel if gripped else np.nan,
-                "stiffness_n_per_mm": fpk / rel if rel > 1e-9 and gripped else np.nan,
+                "force_lift_start_n": f_start if gripped else np.nan,
+                "chord_stiffness_n_per_mm": chord,
                 "grip_stiffness_n_per_mm": k_grip,
                 "peak_plateau_fraction": plateau_fraction(f[lift], fpk, noise) if gripped else np.nan,
                 "overshoot_kpa": overshoot_kpa(p, ph),
@@ -338,11 +375,40 @@ def cycle_sigma(al: Aligned, with_sim: bool = True) -> np.ndarray:
     return np.sqrt(np.maximum(s, floor) ** 2 + sem**2)
 
 
+def _common_chord(own: CampaignData, own_feat: pd.DataFrame, other: CampaignData,
+                  other_feat: pd.DataFrame) -> Callable[[float], tuple[float, float]]:
+    """Per setpoint of `own`: chord_levels_n of the range both sides' gripping cycles reach (the higher of the median
+    forces at the lift's start, the lower of the median peaks), the other side interpolated in vacuum (its own
+    medians where the other side has none that near)."""
+
+    def medians(data: CampaignData, feat: pd.DataFrame) -> pd.DataFrame:
+        c = feat[["setpoint_kpa", "repeat", "force_lift_start_n"]].merge(
+            data.cycles[["setpoint_kpa", "repeat", "peak_force_n"]], on=["setpoint_kpa", "repeat"])
+        return c.dropna().groupby("setpoint_kpa")[["force_lift_start_n", "peak_force_n"]].median()
+
+    mine, theirs = medians(own, own_feat), medians(other, other_feat)
+
+    def levels(sp: float) -> tuple[float, float]:
+        if sp not in mine.index:
+            return float("nan"), float("nan")
+        lo, hi = float(mine.at[sp, "force_lift_start_n"]), float(mine.at[sp, "peak_force_n"])
+        if theirs.shape[0] and theirs.index.min() <= sp <= theirs.index.max():
+            at = theirs.index.to_numpy()
+            lo = max(lo, float(np.interp(sp, at, theirs["force_lift_start_n"].to_numpy())))
+            hi = min(hi, float(np.interp(sp, at, theirs["peak_force_n"].to_numpy())))
+        return chord_levels_n(lo, hi)
+
+    return levels
+
+
 def align(sim: CampaignData, real: CampaignData) -> Aligned:
     """Match recording cycles to the sim in vacuum; out-of-range setpoints are excluded (no extrapolation)."""
     curve = sim_curve(sim, real)
     lo, hi = float(curve.setpoints_kpa.min()), float(curve.setpoints_kpa.max())
-    real_feat = trace_features(real)
+    real_feat, sim_feat = trace_features(real), trace_features(sim)
+    if real.has_traces and sim.has_traces:  # both sides' chords between the same two forces
+        real_feat, sim_feat = (trace_features(real, _common_chord(real, real_feat, sim, sim_feat)),
+                               trace_features(sim, _common_chord(sim, sim_feat, real, real_feat)))
     cyc = real.cycles.sort_values(["setpoint_kpa", "repeat"]).reset_index(drop=True)
     cyc = cyc.merge(real_feat, on=["setpoint_kpa", "repeat"], how="left", suffixes=("", "_trace"))
     if "release_displacement_mm_trace" in cyc:
@@ -371,7 +437,6 @@ def align(sim: CampaignData, real: CampaignData) -> Aligned:
     cyc["residual_n"] = cyc["peak_force_n"] - cyc["sim_force_n"]
     if cyc["run_index"].isna().all():
         cyc["run_index"] = np.arange(1, len(cyc) + 1, dtype=np.float64)
-    sim_feat = trace_features(sim)
     return Aligned(
         sim=sim,
         real=real,

@@ -281,7 +281,8 @@ def _compliance_terms(ctx: ModelContext) -> list[Term]:
         return {"frame_stiffness_n_per_mm": c.estimates.get("frame_stiffness_n_per_mm", (float("nan"), 0.0))[0]}
 
     return [measured("frame_compliance", "series_spring", "add", lambda th, c, st: None, physical,
-                     "frame stiffness fitted to the lift's force-vs-displacement slope; the peak force is unchanged")]
+                     "frame stiffness from the lift's chord stiffness (force difference over the travel between two "
+                     "forces both sides reach), in series with the simulated one; the peak force is unchanged")]
 
 
 # ---- jamming_threshold ----------------------------------------------------------------------------------------
@@ -566,7 +567,7 @@ CANDIDATES: tuple[Family, ...] = (
         "lower force-vs-lift-displacement slope in phase 6 than simulated; peak force unchanged",
         (Param("frame_stiffness_n_per_mm", "N/mm", "stiffness of frame + load cell"),),
         _compliance_terms,
-        evidence=("grip_stiffness_n_per_mm",),
+        evidence=("grip_stiffness_n_per_mm", "chord_stiffness_n_per_mm"),
         evidence_required=True,
         evidence_sign=-1.0,
         needs=("real_traces", "sim_traces"),

@@ -100,12 +100,17 @@ def saturation_level(al: Aligned, signals: list[Signal]) -> tuple[float, float]:
 
 
 def frame_stiffness_from_traces(al: Aligned) -> tuple[float, float]:
-    """Frame stiffness in series: 1/k_frame = 1/k_real - 1/k_sim from the median grip stiffnesses."""
+    """Frame stiffness in series: 1/k_frame = 1/k_real - 1/k_sim from the median chord stiffnesses (force difference
+    over the travel between the same two forces on both sides: exact for a spring in series whatever the bed's own
+    force curve), or from the grip stiffnesses (the slope of the rise) where the chord is not measured."""
     if not al.sim_has_traces:
         return float("nan"), float("nan")
-    kr, ser = _median_and_se(al.cycles["grip_stiffness_n_per_mm"].to_numpy(dtype=np.float64))
-    ks, ses = _median_and_se(al.sim_features["grip_stiffness_n_per_mm"].to_numpy(dtype=np.float64))
-    if not (np.isfinite(kr) and np.isfinite(ks)) or kr <= 0 or ks <= 0:
+    for feature in ("chord_stiffness_n_per_mm", "grip_stiffness_n_per_mm"):
+        kr, ser = _median_and_se(al.cycles[feature].to_numpy(dtype=np.float64))
+        ks, ses = _median_and_se(al.sim_features[feature].to_numpy(dtype=np.float64))
+        if np.isfinite(kr) and np.isfinite(ks) and kr > 0 and ks > 0:
+            break
+    else:
         return float("nan"), float("nan")
     inv = 1.0 / kr - 1.0 / ks
     if inv <= 0:

@@ -110,7 +110,7 @@ def evidence_z(fam: Family, signals: list[Signal]) -> float:
              and (fam.evidence_sign == 0.0 or s.direction == fam.evidence_sign)]
     zs = [s.significance for s in shown if s.detected]
     best = float(max(zs)) if zs else 0.0
-    if len(shown) > 1:
+    if len(shown) > 1 and len({s.phase for s in shown}) == len(shown):
         combined = float(abs(sum(s.significance * s.direction for s in shown)) / np.sqrt(len(shown)))
         if combined >= TRACE_ALPHA_Z:
             best = max(best, combined)
