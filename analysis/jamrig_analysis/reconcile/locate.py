@@ -39,6 +39,9 @@ TRACE_FEATURES: dict[str, tuple[str, int, float | None, float]] = {
     "peak_plateau_fraction": ("force_n", 6, 0.0, 0.03),  # flat-topped lifts (saturation)
     "overshoot_kpa": ("pressure_kpa", 5, 0.0, 0.2),
 }
+# stiffnesses scatter in proportion to their size (a bed's contacts): compared as log ratios, resolution 1 %
+LOG_FEATURES = frozenset({"grip_stiffness_n_per_mm", "chord_stiffness_n_per_mm"})
+LOG_FLOOR = 0.01
 # operating conditions, reported but not mismatches by themselves
 INFORMATIONAL = frozenset({"lift_speed_mm_s", "release_displacement_mm"})
 
@@ -390,6 +393,13 @@ def _sim_reference_at(
     return (1 - a) * m0 + a * m1, (1 - a) ** 2 * v0 + a**2 * v1, min(d0, d1)
 
 
+def _logged(df: pd.DataFrame, feature: str) -> pd.DataFrame:
+    """The feature's positive values as natural logs."""
+    out = df.loc[df[feature] > 0].copy()
+    out[feature] = np.log(out[feature].to_numpy(dtype=np.float64))
+    return out
+
+
 def trace_signal(al: Aligned, feature: str) -> Signal | None:
     """Difference of one per-cycle trace feature between recording and simulation (or its physical zero)."""
     if feature not in al.cycles or al.cycles[feature].isna().all():
@@ -397,6 +407,11 @@ def trace_signal(al: Aligned, feature: str) -> Signal | None:
     signal, phase, absolute, floor = TRACE_FEATURES[feature]
     real = al.cycles[["setpoint_kpa", feature]].dropna()
     sims = al.sim_features[["setpoint_kpa", feature]].dropna() if al.sim_has_traces else None
+    logged = feature in LOG_FEATURES
+    if logged:
+        real = _logged(real, feature)
+        sims = _logged(sims, feature) if sims is not None else None
+        floor = LOG_FLOOR
     if sims is not None and sims.empty:
         sims = None
     if sims is None and absolute is None:
@@ -427,8 +442,10 @@ def trace_signal(al: Aligned, feature: str) -> Signal | None:
     tab["z"] = z
     worst = int(np.argmax(np.abs(z)))
     ref_name = "simulation" if sims is not None else "its physical zero"
+    change = (f"x {np.exp(tab['difference'].iloc[worst]):.3g}" if logged
+              else f"{tab['difference'].iloc[worst]:+.3g}")
     desc = (
-        f"{feature} (phase {phase}) differs from {ref_name} by {tab['difference'].iloc[worst]:+.3g} at "
+        f"{feature} (phase {phase}) differs from {ref_name} by {change} at "
         f"{tab['setpoint_kpa'].iloc[worst]:g} kPa ({z[worst]:+.1f} sigma); overall {sig:.1f} sigma"
     )
     direction = float(np.sign(np.sum(z * np.abs(z))))
