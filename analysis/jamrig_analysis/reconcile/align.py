@@ -61,8 +61,8 @@ def _first_crossing_mm(x_rise: np.ndarray, f_rise: np.ndarray, level_n: float) -
 def chord_stiffness(x_rise: np.ndarray, f_rise: np.ndarray, levels_n: tuple[float, float]) -> float:
     """Force difference between two levels over the lift travel between where the force first reaches each: the bed
     and a frame in series each add their travel between two forces, whatever the bed's own force curve. `align`
-    takes both sides between the same two forces per setpoint, inside the range both reach, so a reading that
-    saturates outside it (at the preload or at the peak) leaves the chord alone."""
+    takes both sides between the same two force gains over their lift's start per setpoint, inside the rise both
+    reach, so a reading that saturates near the peak leaves the chord alone."""
     lo, hi = levels_n
     if not hi > lo:
         return float("nan")
@@ -71,7 +71,7 @@ def chord_stiffness(x_rise: np.ndarray, f_rise: np.ndarray, levels_n: tuple[floa
 
 
 def chord_levels_n(start_n: float, peak_n: float) -> tuple[float, float]:
-    """A quarter and three quarters of the way from the force at the lift's start to the peak."""
+    """A quarter and three quarters of the way from `start_n` to `peak_n`."""
     return start_n + 0.25 * (peak_n - start_n), start_n + 0.75 * (peak_n - start_n)
 
 
@@ -110,7 +110,8 @@ def overshoot_kpa(p: np.ndarray, phase: np.ndarray) -> float:
 def trace_features(data: CampaignData,
                    chord_n: Callable[[float], tuple[float, float]] | None = None) -> pd.DataFrame:
     """Per-cycle trace-level quantities on physical axes (lift displacement, time in phase). The chord stiffness is
-    taken between the forces `chord_n(setpoint)`, by default chord_levels_n of the cycle's own start and peak."""
+    taken between the force gains over the lift's start `chord_n(setpoint)`, by default a quarter and three quarters
+    of the cycle's own rise."""
     cyc = data.cycles.sort_values(["setpoint_kpa", "repeat"]).reset_index(drop=True)
     out = cyc[["setpoint_kpa", "repeat"]].copy()
     for c in FEATURE_COLUMNS:
@@ -146,7 +147,8 @@ def trace_features(data: CampaignData,
         f_start = _median_before(f, lift[0] - 1) if lift[0] > 0 else float(f[lift[0]])  # what the frame held
         noise = float(cyc.loc[(cyc["setpoint_kpa"] == sp) & (cyc["repeat"] == rep), "noise_n"].iloc[0])
         gripped = sp > VENTED_KPA and fpk > GRIPPED_NOISE_MULTIPLE * max(noise, 1e-6)
-        levels = chord_n(float(sp)) if chord_n is not None else chord_levels_n(f_start, fpk)
+        gains = chord_n(float(sp)) if chord_n is not None else chord_levels_n(0.0, fpk - f_start)
+        levels = (f_start + gains[0], f_start + gains[1])
         first = max(int(lift[0]) - 1, 0)  # from the last sample before the lift (a stiff bed unloads at once)
         chord = chord_stiffness(x[first : k + 1], f[first : k + 1], levels) if gripped else np.nan
         rise = lift[(lift <= k) & (f[lift] > 0.1 * fpk) & (f[lift] < 0.9 * fpk)] if gripped else lift[:0]
@@ -377,28 +379,25 @@ def cycle_sigma(al: Aligned, with_sim: bool = True) -> np.ndarray:
 
 def _common_chord(own: CampaignData, own_feat: pd.DataFrame, other: CampaignData,
                   other_feat: pd.DataFrame) -> Callable[[float], tuple[float, float]]:
-    """Per setpoint of `own`: chord_levels_n of the range both sides' gripping cycles reach (the higher of the median
-    forces at the lift's start, the lower of the median peaks), the other side interpolated in vacuum (its own
-    medians where the other side has none that near)."""
+    """Per setpoint of `own`: the force gains over the lift's start between which both sides take the chord, a
+    quarter and three quarters of the smaller median rise from the lift's start to the peak (the other side's
+    interpolated in vacuum; its own where the other side has none that near). Gains rather than forces: a force
+    added to the whole lift (a seal, a drifting zero) moves both levels with it."""
 
-    def medians(data: CampaignData, feat: pd.DataFrame) -> pd.DataFrame:
+    def rises(data: CampaignData, feat: pd.DataFrame) -> pd.Series:
         c = feat[["setpoint_kpa", "repeat", "force_lift_start_n"]].merge(
-            data.cycles[["setpoint_kpa", "repeat", "peak_force_n"]], on=["setpoint_kpa", "repeat"])
-        return c.dropna().groupby("setpoint_kpa")[["force_lift_start_n", "peak_force_n"]].median()
+            data.cycles[["setpoint_kpa", "repeat", "peak_force_n"]], on=["setpoint_kpa", "repeat"]).dropna()
+        return (c["peak_force_n"] - c["force_lift_start_n"]).groupby(c["setpoint_kpa"]).median()
 
-    mine, theirs = medians(own, own_feat), medians(other, other_feat)
+    mine, theirs = rises(own, own_feat), rises(other, other_feat)
 
-    def levels(sp: float) -> tuple[float, float]:
-        if sp not in mine.index:
-            return float("nan"), float("nan")
-        lo, hi = float(mine.at[sp, "force_lift_start_n"]), float(mine.at[sp, "peak_force_n"])
-        if theirs.shape[0] and theirs.index.min() <= sp <= theirs.index.max():
-            at = theirs.index.to_numpy()
-            lo = max(lo, float(np.interp(sp, at, theirs["force_lift_start_n"].to_numpy())))
-            hi = min(hi, float(np.interp(sp, at, theirs["peak_force_n"].to_numpy())))
-        return chord_levels_n(lo, hi)
+    def gains(sp: float) -> tuple[float, float]:
+        rise = float(mine.get(sp, np.nan))
+        if theirs.size and theirs.index.min() <= sp <= theirs.index.max():
+            rise = min(rise, float(np.interp(sp, theirs.index.to_numpy(), theirs.to_numpy())))
+        return chord_levels_n(0.0, rise)
 
-    return levels
+    return gains
 
 
 def align(sim: CampaignData, real: CampaignData) -> Aligned:
