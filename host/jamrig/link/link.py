@@ -96,8 +96,7 @@ class LinkTiming:
 # While bytes stream in (the last came less than READ_STREAMING_GAP_S ago), the reader waits READ_COALESCE_S after a
 # short read for more (a full 1 Mbaud line brings 200 B in that time; a USB serial adapter delivers in 1 ms packets
 # anyway) and takes them in one read: a streaming line costs a few hundred reads a second instead of one per handful
-# of bytes, and a reply within the stream arrives at most that much later. The first bytes after a quiet line (a
-# reply with nothing streaming) are taken at once.
+# of bytes. While a command waits for its reply, and after a quiet line, bytes are taken as they come.
 READ_COALESCE_S = 0.002
 READ_STREAMING_GAP_S = 0.01
 READ_BATCH_BYTES = 256  # a read of at least this much was a backlog: read again at once
@@ -275,7 +274,8 @@ class Link:
             try:
                 chunk = self.port.read(max(1, getattr(self.port, "in_waiting", 0) or 1))
                 streaming = time.monotonic() - self.last_rx_host_t_s < READ_STREAMING_GAP_S
-                if chunk and streaming and len(chunk) < READ_BATCH_BYTES:  # let the stream's next bytes arrive
+                waiting = self._pending is not None  # a command waits for its reply: take bytes as they come
+                if chunk and streaming and not waiting and len(chunk) < READ_BATCH_BYTES:  # let the stream fill in
                     time.sleep(READ_COALESCE_S)
                     more = getattr(self.port, "in_waiting", 0)
                     if more:
