@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -60,9 +59,9 @@ def _first_crossing_mm(x_rise: np.ndarray, f_rise: np.ndarray, level_n: float) -
 
 def chord_stiffness(x_rise: np.ndarray, f_rise: np.ndarray, levels_n: tuple[float, float]) -> float:
     """Force difference between two levels over the lift travel between where the force first reaches each: the bed
-    and a frame in series each add their travel between two forces, whatever the bed's own force curve. `align`
-    takes both sides between the same two force gains over their lift's start per setpoint, inside the rise both
-    reach, so a reading that saturates near the peak leaves the chord alone."""
+    and a frame in series each add their travel between two forces, whatever the bed's own force curve
+    (`chord_stiffnesses` picks the levels both sides reach, below where a reading saturating near the peak
+    bends)."""
     lo, hi = levels_n
     if not hi > lo:
         return float("nan")
@@ -107,11 +106,21 @@ def overshoot_kpa(p: np.ndarray, phase: np.ndarray) -> float:
     return float(med.max() - np.percentile(med[med.size // 2 :], 95))
 
 
-def trace_features(data: CampaignData,
-                   chord_n: Callable[[float], tuple[float, float]] | None = None) -> pd.DataFrame:
-    """Per-cycle trace-level quantities on physical axes (lift displacement, time in phase). The chord stiffness is
-    taken between the force gains over the lift's start `chord_n(setpoint)`, by default a quarter and three quarters
-    of the cycle's own rise."""
+def _lift_and_peak(t: np.ndarray, ph: np.ndarray, t_peak: float) -> tuple[np.ndarray, int]:
+    """The lift's sample indices and the peak's."""
+    lift = np.flatnonzero(ph == Phase.LIFT)
+    k = int(lift[np.searchsorted(t[lift], t_peak)]) if t_peak <= t[lift[-1]] else int(lift[-1])
+    return lift, k
+
+
+def _lift_start_force_n(f: np.ndarray, lift: np.ndarray) -> float:
+    """The force just before the lift: what the frame held when it began."""
+    return _median_before(f, int(lift[0]) - 1) if lift[0] > 0 else float(f[lift[0]])
+
+
+def trace_features(data: CampaignData) -> pd.DataFrame:
+    """Per-cycle trace-level quantities on physical axes (lift displacement, time in phase). The chord stiffness
+    needs the other side's rise too: `align` adds it (`chord_stiffnesses`)."""
     cyc = data.cycles.sort_values(["setpoint_kpa", "repeat"]).reset_index(drop=True)
     out = cyc[["setpoint_kpa", "repeat"]].copy()
     for c in FEATURE_COLUMNS:
@@ -128,9 +137,7 @@ def trace_features(data: CampaignData,
         p = g["pressure_kpa"].to_numpy()
         f = g["force_n"].to_numpy()
         ph = g["phase"].to_numpy()
-        lift = np.flatnonzero(ph == Phase.LIFT)
-        t_peak = peaks[(float(sp), int(rep))]
-        k = int(lift[np.searchsorted(t[lift], t_peak)]) if t_peak <= t[lift[-1]] else int(lift[-1])
+        lift, k = _lift_and_peak(t, ph, peaks[(float(sp), int(rep))])
         t0 = float(t[lift[0]])
         dur = float(t[lift[-1]] - t0)
         speed = float((x[lift[0]] - x[lift[-1]]) / dur) if dur > 0 else np.nan
@@ -144,13 +151,9 @@ def trace_features(data: CampaignData,
         post = float(np.median(f[after])) if after.size >= 3 else np.nan
         rel = float(x[lift[0]] - x[k])
         fpk = float(f[k])
-        f_start = _median_before(f, lift[0] - 1) if lift[0] > 0 else float(f[lift[0]])  # what the frame held
+        f_start = _lift_start_force_n(f, lift)
         noise = float(cyc.loc[(cyc["setpoint_kpa"] == sp) & (cyc["repeat"] == rep), "noise_n"].iloc[0])
         gripped = sp > VENTED_KPA and fpk > GRIPPED_NOISE_MULTIPLE * max(noise, 1e-6)
-        gains = chord_n(float(sp)) if chord_n is not None else chord_levels_n(0.0, fpk - f_start)
-        levels = (f_start + gains[0], f_start + gains[1])
-        first = max(int(lift[0]) - 1, 0)  # from the last sample before the lift (a stiff bed unloads at once)
-        chord = chord_stiffness(x[first : k + 1], f[first : k + 1], levels) if gripped else np.nan
         rise = lift[(lift <= k) & (f[lift] > 0.1 * fpk) & (f[lift] < 0.9 * fpk)] if gripped else lift[:0]
         k_grip = float(np.polyfit(x[lift[0]] - x[rise], f[rise], 1)[0]) if rise.size >= 5 else np.nan
         ambient = float(np.median(p[vented])) if vented.any() else np.nan
@@ -173,7 +176,7 @@ def trace_features(data: CampaignData,
                 "post_release_force_n": post,
                 "release_displacement_mm": rel if gripped else np.nan,
                 "force_lift_start_n": f_start if gripped else np.nan,
-                "chord_stiffness_n_per_mm": chord,
+                "chord_stiffness_n_per_mm": np.nan,  # by align: it needs both sides
                 "grip_stiffness_n_per_mm": k_grip,
                 "peak_plateau_fraction": plateau_fraction(f[lift], fpk, noise) if gripped else np.nan,
                 "overshoot_kpa": overshoot_kpa(p, ph),
@@ -377,27 +380,39 @@ def cycle_sigma(al: Aligned, with_sim: bool = True) -> np.ndarray:
     return np.sqrt(np.maximum(s, floor) ** 2 + sem**2)
 
 
-def _common_chord(own: CampaignData, own_feat: pd.DataFrame, other: CampaignData,
-                  other_feat: pd.DataFrame) -> Callable[[float], tuple[float, float]]:
-    """Per setpoint of `own`: the force gains over the lift's start between which both sides take the chord, a
-    quarter and three quarters of the smaller median rise from the lift's start to the peak (the other side's
-    interpolated in vacuum; its own where the other side has none that near). Gains rather than forces: a force
-    added to the whole lift (a seal, a drifting zero) moves both levels with it."""
+def _median_rises_n(data: CampaignData, feat: pd.DataFrame) -> pd.Series:
+    """Median force rise from the lift's start to the peak of the gripping cycles, by setpoint."""
+    c = feat[["setpoint_kpa", "repeat", "force_lift_start_n"]].merge(
+        data.cycles[["setpoint_kpa", "repeat", "peak_force_n"]], on=["setpoint_kpa", "repeat"]).dropna()
+    return (c["peak_force_n"] - c["force_lift_start_n"]).groupby(c["setpoint_kpa"]).median()
 
-    def rises(data: CampaignData, feat: pd.DataFrame) -> pd.Series:
-        c = feat[["setpoint_kpa", "repeat", "force_lift_start_n"]].merge(
-            data.cycles[["setpoint_kpa", "repeat", "peak_force_n"]], on=["setpoint_kpa", "repeat"]).dropna()
-        return (c["peak_force_n"] - c["force_lift_start_n"]).groupby(c["setpoint_kpa"]).median()
 
-    mine, theirs = rises(own, own_feat), rises(other, other_feat)
-
-    def gains(sp: float) -> tuple[float, float]:
-        rise = float(mine.get(sp, np.nan))
-        if theirs.size and theirs.index.min() <= sp <= theirs.index.max():
-            rise = min(rise, float(np.interp(sp, theirs.index.to_numpy(), theirs.to_numpy())))
-        return chord_levels_n(0.0, rise)
-
-    return gains
+def chord_stiffnesses(data: CampaignData, feat: pd.DataFrame, other: CampaignData, other_feat: pd.DataFrame
+                      ) -> np.ndarray:
+    """Chord stiffness of each gripping cycle of `data` (rows of `feat`), between the force gains over its lift's
+    start that both sides reach at its setpoint: a quarter and three quarters of the smaller median rise (the other
+    side's interpolated in vacuum; its own where the other side has none that near). Gains rather than forces: a
+    force added to the whole lift (a seal, a drifting zero) moves both levels with it."""
+    mine, theirs = _median_rises_n(data, feat), _median_rises_n(other, other_feat)
+    start = {(float(s), int(r)): v for s, r, v in feat[["setpoint_kpa", "repeat", "force_lift_start_n"]]
+             .itertuples(index=False) if np.isfinite(v)}
+    peaks = {(float(s), int(r)): float(t) for s, r, t in
+             data.cycles[["setpoint_kpa", "repeat", "peak_t_s"]].itertuples(index=False)}
+    chords: dict[tuple[float, int], float] = {}
+    assert data.traces is not None
+    for (sp, rep), g in data.traces.groupby(["setpoint_kpa", "repeat"], sort=True):
+        key = (float(sp), int(rep))
+        if key not in start:
+            continue
+        rise = float(mine.get(key[0], np.nan))
+        if theirs.size and theirs.index.min() <= key[0] <= theirs.index.max():
+            rise = min(rise, float(np.interp(key[0], theirs.index.to_numpy(), theirs.to_numpy())))
+        x, f = g["position_mm"].to_numpy(), g["force_n"].to_numpy()
+        lift, k = _lift_and_peak(g["t_s"].to_numpy(), g["phase"].to_numpy(), peaks[key])
+        first = max(int(lift[0]) - 1, 0)  # from the last sample before the lift (a stiff bed unloads at once)
+        chords[key] = chord_stiffness(x[first : k + 1], f[first : k + 1], chord_levels_n(start[key], start[key] + rise))
+    keys = zip(feat["setpoint_kpa"].astype(float), feat["repeat"].astype(int), strict=True)
+    return np.array([chords.get(key, np.nan) for key in keys])
 
 
 def align(sim: CampaignData, real: CampaignData) -> Aligned:
@@ -405,9 +420,9 @@ def align(sim: CampaignData, real: CampaignData) -> Aligned:
     curve = sim_curve(sim, real)
     lo, hi = float(curve.setpoints_kpa.min()), float(curve.setpoints_kpa.max())
     real_feat, sim_feat = trace_features(real), trace_features(sim)
-    if real.has_traces and sim.has_traces:  # both sides' chords between the same two forces
-        real_feat, sim_feat = (trace_features(real, _common_chord(real, real_feat, sim, sim_feat)),
-                               trace_features(sim, _common_chord(sim, sim_feat, real, real_feat)))
+    if real.has_traces and sim.has_traces:  # both sides' chords between the same two force gains
+        real_feat["chord_stiffness_n_per_mm"] = chord_stiffnesses(real, real_feat, sim, sim_feat)
+        sim_feat["chord_stiffness_n_per_mm"] = chord_stiffnesses(sim, sim_feat, real, real_feat)
     cyc = real.cycles.sort_values(["setpoint_kpa", "repeat"]).reset_index(drop=True)
     cyc = cyc.merge(real_feat, on=["setpoint_kpa", "repeat"], how="left", suffixes=("", "_trace"))
     if "release_displacement_mm_trace" in cyc:

@@ -281,8 +281,8 @@ def _compliance_terms(ctx: ModelContext) -> list[Term]:
         return {"frame_stiffness_n_per_mm": c.estimates.get("frame_stiffness_n_per_mm", (float("nan"), 0.0))[0]}
 
     return [measured("frame_compliance", "series_spring", "add", lambda th, c, st: None, physical,
-                     "frame stiffness from the lift's chord stiffness (force difference over the travel between two "
-                     "forces both sides reach), in series with the simulated one; the peak force is unchanged")]
+                     "frame stiffness from the lift's chord stiffness (force gained over the travel between two gains "
+                     "both sides reach), in series with the simulated one; the peak force is unchanged")]
 
 
 # ---- jamming_threshold ----------------------------------------------------------------------------------------

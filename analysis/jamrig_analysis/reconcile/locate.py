@@ -33,7 +33,7 @@ TRACE_FEATURES: dict[str, tuple[str, int, float | None, float]] = {
     "pre_force_slope_n_per_s": ("force_n", 3, 0.0, 2e-4),
     "post_release_force_n": ("force_n", 6, 0.0, 2e-3),
     "grip_stiffness_n_per_mm": ("force_n", 6, None, 0.03),  # ~1 % of a grip: slope resolution at 50 Hz
-    "chord_stiffness_n_per_mm": ("force_n", 6, None, 0.03),  # force difference between two common forces / travel
+    "chord_stiffness_n_per_mm": ("force_n", 6, None, 0.03),  # force gained / travel between two common gains
     "release_displacement_mm": ("position_mm", 6, None, 0.01),
     "lift_speed_mm_s": ("position_mm", 6, None, 0.005),
     "peak_plateau_fraction": ("force_n", 6, 0.0, 0.03),  # flat-topped lifts (saturation)

@@ -100,9 +100,10 @@ def saturation_level(al: Aligned, signals: list[Signal]) -> tuple[float, float]:
 
 
 def frame_stiffness_from_traces(al: Aligned) -> tuple[float, float]:
-    """Frame stiffness in series: 1/k_frame = 1/k_real - 1/k_sim from the median chord stiffnesses (force difference
-    over the travel between the same two forces on both sides: exact for a spring in series whatever the bed's own
-    force curve), or from the grip stiffnesses (the slope of the rise) where the chord is not measured."""
+    """Frame stiffness in series: 1/k_frame = 1/k_real - 1/k_sim from the median chord stiffnesses (force gained
+    over the travel between the same two gains over the lift's start on both sides: exact for a spring in series
+    whatever the bed's own force curve), or from the grip stiffnesses (the slope of the rise) where the chord is not
+    measured."""
     if not al.sim_has_traces:
         return float("nan"), float("nan")
     for feature in ("chord_stiffness_n_per_mm", "grip_stiffness_n_per_mm"):
