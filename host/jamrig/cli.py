@@ -310,7 +310,8 @@ def _cmd_dem(a: argparse.Namespace) -> int:
     try:
         opts = SlurmOptions(partition=a.partition, ranks=a.np, time_limit=a.time_limit, account=a.account)
         out = run_dem(a.campaign, a.out, scale=a.scale, np=a.np, seeds=a.seeds, progress=not a.quiet,
-                      workdir=a.jobs_dir, executor=a.executor, slurm_options=opts, effects=_dem_effects(a))
+                      workdir=a.jobs_dir, executor=a.executor, slurm_options=opts, effects=_dem_effects(a),
+                      reuse_beds=not a.no_bed_cache)
     except LiggghtsError as exc:
         print(f"jamrig dem: LIGGGHTS failed: {exc}", file=sys.stderr)
         return 1
@@ -450,6 +451,9 @@ def build_parser() -> argparse.ArgumentParser:
     dm.add_argument("--jobs-dir", metavar="DIR", default=None,
                     help="keep the jobs' decks and LIGGGHTS outputs in DIR (default: a temporary folder for local, "
                          "OUT.jobs for slurm, which must be on a file system the compute nodes share)")
+    dm.add_argument("--no-bed-cache", action="store_true",
+                    help="settle every seed's bed afresh (default: reuse a bed settled before with the same deck, "
+                         "kept in $JAMRIG_DEM_BED_CACHE or ~/.cache/jamrig/dem-beds)")
     dm.add_argument("--effect", action="append", metavar="NAME:param=value,...",
                     help="put a reconcile effect into the DEM's pressure runs (repeatable): "
                          "pressure_offset:offset_kpa=V, jamming_threshold:threshold_kpa=V, "

@@ -49,6 +49,7 @@ def test_the_concealed_threshold_is_named_and_put_back_into_the_dem(loop: tuple[
     assert prov.effects[0].name == "jamming_threshold" and prov.seeds == 2 and prov.scale == "ci"  # the sim's own
     with h5py.File(tmp / "real.h5", "r") as f:
         assert json.loads(f["dem"].attrs["effects"])[0]["parameters"] == {"threshold_kpa": THRESHOLD_KPA}
+        assert f["dem"].attrs["settles_reused"] >= 2  # the effect changes the pressure runs only: the sim's beds
     assert "DEM with the physics inside" in stdout
 
 

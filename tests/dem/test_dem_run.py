@@ -98,3 +98,19 @@ def test_dem_traces_are_named_by_the_dems_own_phases(dem_recording: tuple[Path, 
     texts = [t.get_text() for t in fig.legends[0].get_texts()]
     assert "1 insert" in texts and "2 settle" in texts and "5 pressure" in texts
     assert not any(t in texts for t in ("1 home", "2 tare", "5 jam"))
+
+
+def test_a_bed_from_the_cache_grips_exactly_as_one_settled_afresh(dem_recording: tuple[Path, float],
+                                                                  tmp_path: Path) -> None:
+    # the fixture's run kept seed 1's settled bed in the session's cache: a campaign of its first setpoint on one
+    # seed reuses it, and gives the very cycle a run that settles its bed again gives
+    campaign = tmp_path / "one.toml"
+    campaign.write_text(dem_campaign("one setpoint", (10.0,), 1))
+    reused = run_dem(campaign, tmp_path / "reused.h5", seeds=1, progress=False)
+    fresh = run_dem(campaign, tmp_path / "fresh.h5", seeds=1, progress=False, reuse_beds=False)
+    with h5py.File(reused, "r") as r, h5py.File(fresh, "r") as f, h5py.File(dem_recording[0], "r") as fixture:
+        assert r["dem"].attrs["settles_reused"] == 1 and f["dem"].attrs["settles_reused"] == 0
+        assert len(r["dem/settle/01"].attrs["reused_bed"]) == 64 and f["dem/settle/01"].attrs["reused_bed"] == ""
+        assert r["dem/settle/01/history"][()] == f["dem/settle/01/history"][()]
+        assert np.array_equal(r["cycles/0001/force_n"][()], f["cycles/0001/force_n"][()])
+        assert np.array_equal(r["cycles/0001/force_n"][()], fixture["cycles/0001/force_n"][()])

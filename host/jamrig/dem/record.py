@@ -155,9 +155,11 @@ def write_cycle(writer: DemRecordingWriter, model: DemModel, campaign: Campaign,
 
 
 def write_settle_provenance(writer: DemRecordingWriter, seed_index: int, insertion_seed: int, deck: str,
-                            log_text: str, history_text: str, wall_s: float) -> None:
+                            log_text: str, history_text: str, wall_s: float, reused_bed: str = "") -> None:
+    """The settle run's deck, log and history; `reused_bed` is the bed cache's key when the bed came from there
+    (wall_s is then the original settle's)."""
     writer.add_text(f"dem/settle/{seed_index + 1:02d}", {"deck": deck, "log": log_text, "history": history_text},
-                    {"insertion_seed": insertion_seed, "wall_s": wall_s})
+                    {"insertion_seed": insertion_seed, "wall_s": wall_s, "reused_bed": reused_bed})
 
 
 def open_recording(path: Path, campaign: Campaign, model: DemModel, plan: list[dict],

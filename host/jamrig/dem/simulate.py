@@ -14,6 +14,7 @@ from tqdm import tqdm
 
 from jamrig.campaign.config import Campaign, load_campaign
 from jamrig.dem import slurm
+from jamrig.dem.beds import BedCache, bed_cache
 from jamrig.dem.deck import DemModel, build_model, mesh_texts
 from jamrig.dem.effects import DemEffect, check_combination, provenance
 from jamrig.dem.jobs import DECK, HISTORY, Job, job_deck, plan_jobs, write_job
@@ -91,8 +92,9 @@ class _Gather:
     particle_steps: int = 0
     loop_s: float = 0.0
     settled: dict[str, History] = field(default_factory=dict)
+    reused: int = 0  # settles whose bed came from the cache
 
-    def settle(self, job: Job, deck: str, done: _Done) -> None:
+    def settle(self, job: Job, deck: str, done: _Done, reused: str = "") -> None:
         self.particle_steps += done.log.particle_steps
         self.loop_s += done.log.loop_s
         if done.log.inserted != self.model.bed.n_beads:
@@ -103,7 +105,8 @@ class _Gather:
             self.writer = open_recording(self.out, self.campaign, self.model, self.plan, done.log.version,
                                          mesh_texts(self.model))
         write_settle_provenance(self.writer, job.seed_index, job.insertion_seed, deck, _log_text(done.folder),
-                                done.history_text, done.wall_s)
+                                done.history_text, done.wall_s, reused)
+        self.reused += bool(reused)
 
     def pressure(self, job: Job, deck: str, done: _Done, started: str) -> float:
         assert self.writer is not None and job.after is not None
@@ -118,15 +121,32 @@ class _Gather:
         return float(cycle.peak_force_n)
 
 
-def _run_local(base: Path, jobs: list[Job], model: DemModel, np: int, prog: _Progress, gather: _Gather) -> None:
+def _settle(sdir: Path, deck: str, model: DemModel, np: int, prog: _Progress, cache: BedCache | None
+            ) -> tuple[float, str]:
+    """Run the settle deck in sdir, or copy its bed from the cache; (wall seconds of the settle, cache key or "")"""
+    if cache is None:
+        return run_liggghts(sdir, DECK, np, HISTORY, prog.step_cb(0)).wall_s, ""
+    key = cache.key(deck, mesh_texts(model), np)
+    with cache.claim(key):
+        wall = cache.restore(key, sdir)
+        if wall is not None:
+            return wall, key
+        wall = run_liggghts(sdir, DECK, np, HISTORY, prog.step_cb(0)).wall_s
+        cache.store(key, sdir, wall)
+    return wall, ""
+
+
+def _run_local(base: Path, jobs: list[Job], model: DemModel, np: int, prog: _Progress, gather: _Gather,
+               cache: BedCache | None) -> None:
     """Each job in order on this machine, written into the recording as it finishes."""
     for sjob in (j for j in jobs if j.kind == "settle"):
         k = sjob.seed_index
         sdir, deck = write_job(base, model, sjob)
         prog.bar.set_postfix_str(f"seed {k + 1}/{model.n_seeds}: insert, settle, cube in")
-        srun = run_liggghts(sdir, DECK, np, HISTORY, prog.step_cb(0))
-        gather.settle(sjob, deck, _Done.read(sdir, srun.wall_s))
-        prog.finish_run(model.steps.settle_run, f"seed {k + 1} settled in {srun.wall_s:.1f} s")
+        wall, reused = _settle(sdir, deck, model, np, prog, cache)
+        gather.settle(sjob, deck, _Done.read(sdir, wall), reused)
+        prog.finish_run(model.steps.settle_run, f"seed {k + 1}: settled bed reused ({cache.root if cache else ''})"
+                        if reused else f"seed {k + 1} settled in {wall:.1f} s")
         for pjob in (j for j in jobs if j.kind == "pressure" and j.after == sjob.folder):
             sp = float(pjob.setpoint_kpa or 0.0)
             pdir, pdeck = write_job(base, model, pjob)
@@ -173,7 +193,8 @@ def _run_slurm(base: Path, jobs: list[Job], model: DemModel, opts: SlurmOptions,
 
 def run_dem(campaign_path: str | Path, out: str | Path, scale: str = "ci", np: int = 1, seeds: int | None = None,
             progress: bool = True, workdir: str | Path | None = None, executor: str = "local",
-            slurm_options: SlurmOptions | None = None, effects: Sequence[DemEffect] = ()) -> Path:
+            slurm_options: SlurmOptions | None = None, effects: Sequence[DemEffect] = (),
+            reuse_beds: bool = True) -> Path:
     """Runs the DEM campaign and writes the recording `out`; returns its path.
 
     `seeds` insertion patterns per setpoint (default: the scale's), `np` MPI ranks per LIGGGHTS run,
@@ -181,7 +202,8 @@ def run_dem(campaign_path: str | Path, out: str | Path, scale: str = "ci", np: i
     local executor; `OUT.jobs` beside the recording for Slurm, which needs them on a shared file system and
     resumes from them: finished jobs are not run again). `executor` is `local` (one job after another here) or
     `slurm` (job arrays, `slurm_options`). `effects` switches named physics on in the pressure runs (effects.py),
-    recorded in the file (`/dem` attr `effects`).
+    recorded in the file (`/dem` attr `effects`). `reuse_beds`: the local executor takes each seed's settled bed
+    from the cache of settled beds (beds.py) when it holds it, and keeps the ones it settles there.
     Raises CampaignError, UnstableTimestepError, LiggghtsError or FileExistsError before writing anything
     wrong; a recording interrupted by a failing run ends `interrupted: ...` with the cycles done so far.
     """
@@ -237,7 +259,7 @@ def run_dem(campaign_path: str | Path, out: str | Path, scale: str = "ci", np: i
         if executor == "slurm":
             slurm_ids = _run_slurm(base, jobs, model, opts, prog, gather, f"jamrig-{_slug(campaign.name)}")
         else:
-            _run_local(base, jobs, model, np, prog, gather)
+            _run_local(base, jobs, model, np, prog, gather, bed_cache(reuse_beds))
     except BaseException as exc:
         bar.close()
         if gather.writer is not None:
@@ -254,6 +276,7 @@ def run_dem(campaign_path: str | Path, out: str | Path, scale: str = "ci", np: i
     writer.add_text("dem", {}, {"wall_s": wall, "liggghts_loop_s": gather.loop_s,
                                 "particle_steps": gather.particle_steps, "particle_steps_per_s": rate,
                                 "ranks": ranks, "executor": executor, "slurm_jobs": ",".join(slurm_ids),
+                                "settles_reused": gather.reused,
                                 "jobs_dir": str(base) if workdir is not None or executor == "slurm" else "",
                                 "effects": provenance(list(model.effects))})
     writer.finish("complete", run_events=[{"kind": "end", "time": now_iso(), "ended": "complete",
