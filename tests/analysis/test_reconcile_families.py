@@ -15,13 +15,18 @@ from campaigns import (
 )
 
 from jamrig_analysis.io import from_frames
-from jamrig_analysis.reconcile import reconcile_data
+from jamrig_analysis.reconcile import Report
+from jamrig_analysis.reconcile import reconcile_data as _reconcile_data
 from jamrig_analysis.reconcile.align import align
 from jamrig_analysis.reconcile.candidates import candidate
 from jamrig_analysis.reconcile.fit import fit_model
 from jamrig_analysis.reconcile.locate import locate
 from jamrig_analysis.reconcile.measure import build_context
 
+
+def reconcile_data(sim, real, out) -> Report:
+    """The report without its figures: these tests read the diagnosis (test_reconcile.py draws the figures)."""
+    return _reconcile_data(sim, real, out, with_figures=False)
 
 def _sim(law, rng, with_traces=False, seeds=5):
     d = peaks(plan(SPS, seeds, rng, "as_written"), law, rng, scatter_rel=0.08)

@@ -23,15 +23,16 @@ def _quiet(step: str) -> None:
 
 
 def reconcile_data(sim: CampaignData, real: CampaignData, out_dir: str | Path,
-                   on_step: Callable[[str], None] = _quiet) -> Report:
-    """Reconcile already-loaded campaigns and write the report files."""
+                   on_step: Callable[[str], None] = _quiet, with_figures: bool = True) -> Report:
+    """Reconcile already-loaded campaigns and write the report files (the figures unless with_figures is
+    False)."""
     on_step(RECONCILE_STEPS[2])
     al = align(sim, real)
     signals = locate(al)
     on_step(RECONCILE_STEPS[3])
     dg = diagnose(al, signals)
     on_step(RECONCILE_STEPS[4])
-    return write_report(al, signals, dg, Path(out_dir))
+    return write_report(al, signals, dg, Path(out_dir), with_figures)
 
 
 def reconcile(sim_path: str | Path, real_path: str | Path, out_dir: str | Path,

@@ -458,8 +458,9 @@ def markdown(doc: dict[str, Any], paths: dict[str, Path]) -> str:
     for o in doc["observables"]:
         lines.append(f"| {o['observable']} | {_fmt(o['recording'])} | {_fmt(o['simulation'])} | "
                      f"{'yes' if o['used'] else 'no'} | {o['note']} |")
-    lines += ["", "## Figures", ""]
-    lines += [f"![{k}]({p.name})" for k, p in paths.items()]
+    if paths:
+        lines += ["", "## Figures", ""]
+        lines += [f"![{k}]({p.name})" for k, p in paths.items()]
     return "\n".join(lines) + "\n"
 
 
@@ -469,11 +470,12 @@ def _fmt(v: Any) -> str:
     return "-" if v is None else str(v)
 
 
-def write_report(al: Aligned, signals: list[Signal], dg: Diagnosis, out_dir: Path) -> Report:
-    """Write report.json, report.md and the figures."""
+def write_report(al: Aligned, signals: list[Signal], dg: Diagnosis, out_dir: Path, with_figures: bool = True
+                 ) -> Report:
+    """Write report.json, report.md and (unless with_figures is False) the figures."""
     out_dir.mkdir(parents=True, exist_ok=True)
     doc = build_doc(al, signals, dg)
-    paths = figures(al, dg, out_dir)
+    paths = figures(al, dg, out_dir) if with_figures else {}
     (out_dir / "report.json").write_text(json.dumps(doc, indent=2, default=float) + "\n")
     (out_dir / "report.md").write_text(markdown(doc, paths))
     paths["json"] = out_dir / "report.json"
