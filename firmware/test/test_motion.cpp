@@ -12,41 +12,70 @@ using namespace jamrig::core;
 using namespace jamrig::test;
 
 TEST(Trapezoid, LongMoveHasAccelCruiseDecel) {
-  Trapezoid t = plan_trapezoid(10000, 8000, 40000);
-  EXPECT_EQ(t.accel_steps, 800u);  // v^2 / 2a
+  Trapezoid t = plan_trapezoid(10000, 16000, 40000);  // 8000 steps/s
+  EXPECT_EQ(t.accel_steps, 800u);                      // v^2 / 2a
   EXPECT_EQ(t.decel_steps, 800u);
   EXPECT_EQ(t.cruise_steps, 8400u);
-  EXPECT_FLOAT_EQ(t.peak_rate, 8000);
+  EXPECT_EQ(t.peak_rate_hps, 16000u);
 }
 
 TEST(Trapezoid, ShortMoveIsATriangle) {
-  Trapezoid t = plan_trapezoid(1001, 8000, 40000);
+  Trapezoid t = plan_trapezoid(1001, 16000, 40000);
   EXPECT_EQ(t.cruise_steps, 0u);
   EXPECT_EQ(t.accel_steps, 500u);
   EXPECT_EQ(t.decel_steps, 501u);
-  EXPECT_NEAR(t.peak_rate, std::sqrt(2.0 * 40000 * 500), 1.0);
-  EXPECT_LT(t.peak_rate, 8000);
+  EXPECT_NEAR(t.peak_rate_hps / 2.0, std::sqrt(2.0 * 40000 * 500), 1.0);
+  EXPECT_LT(t.peak_rate_hps, 16000u);
 }
 
 TEST(Trapezoid, PhasesAlwaysSumToTheMove) {
   for (uint32_t steps : {1u, 2u, 3u, 17u, 799u, 800u, 1600u, 1601u, 123457u})
-    for (float v : {10.0f, 800.0f, 8000.0f, 20000.0f})
-      for (float a : {100.0f, 40000.0f, 800000.0f}) {
+    for (uint32_t v : {1u, 20u, 1600u, 16000u, kMaxStepRateHps})
+      for (uint32_t a : {1u, 100u, 40000u, 800000u, 20000000u}) {
         Trapezoid t = plan_trapezoid(steps, v, a);
         EXPECT_EQ(t.accel_steps + t.cruise_steps + t.decel_steps, steps) << steps << " " << v << " " << a;
-        EXPECT_LE(t.peak_rate, v * 1.0001f);
+        EXPECT_LE(t.peak_rate_hps, v);
       }
 }
 
-TEST(Trapezoid, ProfileRateIsSymmetricAndBounded) {
+TEST(Trapezoid, ProfileRateFollowsTheParabolasToTheHalfStep) {
   const uint32_t n = 5000;
   for (uint32_t d = 0; d < n; d += 37) {
-    float v = profile_rate(d, n, 8000, 40000);
-    EXPECT_LE(v, 8000.0f);
-    EXPECT_GE(v, kMinStepRate);
-    EXPECT_NEAR(v, profile_rate(n - 1 - d, n, 8000, 40000), 1.0f) << d;
+    uint32_t v = profile_rate_hps(d, n, 16000, 40000);
+    EXPECT_LE(v, 16000u);
+    EXPECT_GE(v, kMinStepRateHps);
+    EXPECT_EQ(v, profile_rate_hps(n - 1 - d, n, 16000, 40000)) << d;  // symmetric
+    // the rate at the middle of the step on v = sqrt(2 a x), in steps/s, within the half-step resolution
+    double up = std::sqrt(2.0 * 40000 * (d + 0.5)), down = std::sqrt(2.0 * 40000 * (n - d - 0.5));
+    EXPECT_NEAR(v / 2.0, std::min({8000.0, up, down}), 0.5) << d;
   }
-  EXPECT_FLOAT_EQ(profile_rate(2500, n, 8000, 40000), 8000.0f);
+  EXPECT_EQ(profile_rate_hps(2500, n, 16000, 40000), 16000u);
+  // the extremes of the schema: 100 mm/s at 10000 steps/mm (clamped to the generator) and 2 m/s^2
+  uint32_t a = um_accel_to_steps(2000000, 10000);
+  EXPECT_EQ(a, 20000000u);
+  for (uint32_t d : {0u, 1u, 9u, 10u, 11u, 500u})
+    EXPECT_NEAR(profile_rate_hps(d, 1000, kMaxStepRateHps, a) / 2.0,
+                std::min({20000.0, std::sqrt(2.0 * a * (d + 0.5)), std::sqrt(2.0 * a * (1000 - d - 0.5))}), 0.5)
+        << d;
+}
+
+TEST(Trapezoid, IntegerSquareRootIsTheFloor) {
+  for (uint32_t x : {0u, 1u, 2u, 3u, 4u, 15u, 16u, 17u, 99999u, 1600000000u, 4294967295u}) {
+    uint32_t r = isqrt32(x);
+    EXPECT_LE(uint64_t(r) * r, x) << x;
+    EXPECT_GT((uint64_t(r) + 1) * (uint64_t(r) + 1), uint64_t(x)) << x;
+  }
+}
+
+TEST(Units, RatesInMicrometresBecomeStepsWithoutOverflow) {
+  EXPECT_EQ(um_speed_to_hps(5000, 400), 4000u);         // 5 mm/s at 400 steps/mm: 2000 steps/s
+  EXPECT_EQ(um_accel_to_steps(100000, 400), 40000u);    // 100 mm/s^2
+  EXPECT_EQ(um_speed_to_hps(1, 400), 0u);               // 0.4 steps/s rounds down (the move clamps it up)
+  EXPECT_EQ(um_speed_to_hps(3, 400), 2u);               // 1.2 steps/s: 2.4 half-steps
+  EXPECT_EQ(um_accel_to_steps(2000000, 10000), 20000000u);
+  EXPECT_EQ(um_speed_to_hps(4294967295u, 10000), 4294967295u);  // saturates
+  EXPECT_EQ(rate_to_interval_ns(kMaxStepRateHps), 50000u);
+  EXPECT_EQ(rate_to_interval_ns(0), 2000000000u);  // below the slowest: 2 s per step
 }
 
 namespace {
@@ -137,7 +166,7 @@ TEST(MoveExecution, StepRateIsClampedToTheGenerator) {
   ASSERT_EQ(m.t.size(), 40000u);
   uint64_t shortest = UINT64_MAX;
   for (size_t i = 1; i < m.t.size(); ++i) shortest = std::min(shortest, m.t[i] - m.t[i - 1]);
-  EXPECT_GE(shortest, uint64_t(1e9 / kMaxStepRate));
+  EXPECT_GE(shortest, uint64_t(2e9 / kMaxStepRateHps));
 }
 
 TEST(Units, MicrometresToStepsRoundsToTheNearestStep) {

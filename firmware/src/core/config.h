@@ -34,8 +34,8 @@ constexpr uint16_t kBuildFlags = 1u << 1;  // INFO.build_flags bit 1: e-stop inp
 #else
 constexpr uint16_t kBuildFlags = 0;
 #endif
-constexpr float kMaxStepRate = 20000.0f;       // steps/s the step interrupt sustains on the Uno
-constexpr float kMinStepRate = 0.5f;           // slowest step rate (2 s per step)
+constexpr uint32_t kMaxStepRateHps = 40000u;   // 20000 steps/s, what the step interrupt sustains on the Uno
+constexpr uint32_t kMinStepRateHps = 1u;       // 0.5 steps/s, the slowest step rate (2 s per step)
 
 // SET_CONFIG rules: schema limits, hx711_rate_hz 10 or 80, sample_rate_hz <= INFO maximum.
 bool config_valid(const proto::DeviceConfig& c);
@@ -47,9 +47,22 @@ bool cycle_valid(const proto::CycleParams& p, const proto::DeviceConfig& c);
 // without 64-bit arithmetic.
 int32_t um_to_steps(int32_t um, uint16_t steps_per_mm);
 
-// A rate in um/s (or um/s^2) to steps/s (or steps/s^2).
-inline float um_rate_to_steps(uint32_t um_rate, uint16_t steps_per_mm) {
-  return float(um_rate) * float(steps_per_mm) * 0.001f;
+// A rate in um/s (or um/s^2) times `per_um` per micrometre (steps_per_mm / 1000, scaled by `scale`), rounded
+// down: um_rate * steps_per_mm * scale / 1000 in 32 bits for any u32 rate and u16 steps_per_mm, saturating.
+inline uint32_t um_rate_scaled(uint32_t um_rate, uint16_t steps_per_mm, uint32_t scale) {
+  uint32_t whole = um_rate / 1000u, part = um_rate % 1000u;
+  uint32_t spm = uint32_t(steps_per_mm) * scale;
+  if (whole != 0u && whole > 0xFFFFFFFFu / spm) return 0xFFFFFFFFu;
+  uint32_t hi = whole * spm, lo = part * spm / 1000u;  // part * spm < 1000 * 65535 * scale
+  return hi > 0xFFFFFFFFu - lo ? 0xFFFFFFFFu : hi + lo;
+}
+
+// A speed in um/s to half-steps/s (motion.h), and an acceleration in um/s^2 to steps/s^2.
+inline uint32_t um_speed_to_hps(uint32_t um_s, uint16_t steps_per_mm) {
+  return um_rate_scaled(um_s, steps_per_mm, 2u);
+}
+inline uint32_t um_accel_to_steps(uint32_t um_s2, uint16_t steps_per_mm) {
+  return um_rate_scaled(um_s2, steps_per_mm, 1u);
 }
 
 }  // namespace core

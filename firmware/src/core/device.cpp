@@ -115,8 +115,8 @@ void Device::start_home() {
   hal_->set_motor_enable(true);
   motor_on_ = true;
   uint32_t max_steps = uint32_t(um_to_steps(int32_t(cfg_.travel_um + proto::device::kHomingExtraUm), cfg_.steps_per_mm));
-  homing_.start(*hal_, motion_, max_steps, um_rate_to_steps(cfg_.home_speed_um_s, cfg_.steps_per_mm),
-                um_rate_to_steps(cfg_.accel_um_s2, cfg_.steps_per_mm));
+  homing_.start(*hal_, motion_, max_steps, um_speed_to_hps(cfg_.home_speed_um_s, cfg_.steps_per_mm),
+                um_accel_to_steps(cfg_.accel_um_s2, cfg_.steps_per_mm));
 }
 
 void Device::start_tare() {
@@ -126,8 +126,8 @@ void Device::start_tare() {
 void Device::start_move(int32_t target_steps, uint32_t speed_um_s) {
   hal_->set_motor_enable(true);
   motor_on_ = true;
-  motion_.start(*hal_, target_steps, um_rate_to_steps(speed_um_s, cfg_.steps_per_mm),
-                um_rate_to_steps(cfg_.accel_um_s2, cfg_.steps_per_mm));
+  motion_.start(*hal_, target_steps, um_speed_to_hps(speed_um_s, cfg_.steps_per_mm),
+                um_accel_to_steps(cfg_.accel_um_s2, cfg_.steps_per_mm));
 }
 
 OpResult Device::poll_op(Op op, FaultInfo& f) {

@@ -12,7 +12,7 @@ namespace core {
 class Homing {
  public:
   // Starts homing with up to `max_steps` of travel up.
-  void start(Hal& hal, Motion& motion, uint32_t max_steps, float rate, float accel);
+  void start(Hal& hal, Motion& motion, uint32_t max_steps, uint32_t rate_hps, uint32_t accel_steps_s2);
   // done: switch found, position zeroed. failed: no switch within max_steps (steps_moved says).
   OpResult poll(Hal& hal, Motion& motion, bool limit_closed, int32_t& steps_moved);
 

@@ -1,63 +1,96 @@
-// Trapezoidal profile planning and the step-generator retiming controller.
+// Trapezoidal profile planning and the step-generator retiming controller, in integers.
 #include "motion.h"
 
-#include <math.h>
-
+#include "compiler.h"
 #include "config.h"
 
 namespace jamrig {
 namespace core {
 
-Trapezoid plan_trapezoid(uint32_t steps, float v_max, float accel) {
+JAMRIG_NOINLINE uint32_t isqrt32(uint32_t x) {
+  // the result has 16 bits: set them from the top while the square stays within x (a 16 x 16 multiply a bit,
+  // the AVR's hardware MUL; about 600 cycles against 1100 for the shift-and-subtract form)
+  uint16_t r = 0;
+  for (uint16_t bit = 0x8000u; bit != 0; bit >>= 1) {
+    uint16_t t = uint16_t(r | bit);
+    if (uint32_t(t) * t <= x) r = t;
+  }
+  return r;
+}
+
+uint32_t ramp_steps(uint32_t v_max_hps, uint32_t accel_steps_s2) {
+  // v^2 / 2a with v = v_max_hps / 2: v_max_hps^2 / 8a (v_max_hps <= 40000, so the square fits)
+  return v_max_hps * v_max_hps / (8u * accel_steps_s2);
+}
+
+namespace {
+
+// Half-steps k from rest beyond which the parabola v = sqrt(2 a (k / 2)) (in half-steps/s sqrt(4 a k)) is above
+// v_max: v_max_hps^2 / 4a (v_max_hps <= 40000, so the square fits).
+uint32_t cap_half_steps(uint32_t v_max_hps, uint32_t accel) { return v_max_hps * v_max_hps / (4u * accel); }
+
+// Rate on that parabola k half-steps from rest, capped at v_max_hps; below the cap 4 a k <= v_max_hps^2 fits
+// 32 bits.
+JAMRIG_NOINLINE uint32_t parabola_hps(uint32_t k, uint32_t cap_k, uint32_t v_max_hps, uint32_t accel) {
+  if (k > cap_k) return v_max_hps;
+  uint32_t v = isqrt32(4u * accel * k);
+  return v < v_max_hps ? v : v_max_hps;
+}
+
+// The rate of the step after `done` of `steps`: the nearer end of the move decides (the parabolas from both ends
+// share the acceleration, and the square root is monotone), at the middle of the step: done + 0.5 steps from
+// the start, left - 0.5 from the end (at least 0.5).
+uint32_t rate_at_hps(uint32_t done, uint32_t steps, uint32_t cap_k, uint32_t v_max_hps, uint32_t accel) {
+  uint32_t left = steps > done ? steps - done : 0u;
+  uint32_t k_up = 2u * done + 1u, k_down = left > 1u ? 2u * left - 1u : 1u;
+  uint32_t v = parabola_hps(k_up < k_down ? k_up : k_down, cap_k, v_max_hps, accel);
+  return v < kMinStepRateHps ? kMinStepRateHps : v;
+}
+
+}  // namespace
+
+Trapezoid plan_trapezoid(uint32_t steps, uint32_t v_max_hps, uint32_t accel_steps_s2) {
   Trapezoid t;
   t.steps = steps;
-  // Steps needed to reach v_max from rest: v^2 / (2a).
-  float ramp = v_max * v_max / (2.0f * accel);
-  uint32_t ramp_steps = ramp >= float(steps) ? steps : uint32_t(ramp);
-  if (2u * ramp_steps >= steps) {
+  uint32_t ramp = ramp_steps(v_max_hps, accel_steps_s2);
+  if (ramp > steps) ramp = steps;
+  if (2u * ramp >= steps) {
     t.accel_steps = steps / 2u;
     t.decel_steps = steps - t.accel_steps;
     t.cruise_steps = 0;
-    float peak = sqrtf(2.0f * accel * float(t.accel_steps));
-    t.peak_rate = peak < v_max ? peak : v_max;
+    t.peak_rate_hps = parabola_hps(2u * t.accel_steps, cap_half_steps(v_max_hps, accel_steps_s2), v_max_hps,
+                                   accel_steps_s2);
   } else {
-    t.accel_steps = ramp_steps;
-    t.decel_steps = ramp_steps;
-    t.cruise_steps = steps - 2u * ramp_steps;
-    t.peak_rate = v_max;
+    t.accel_steps = ramp;
+    t.decel_steps = ramp;
+    t.cruise_steps = steps - 2u * ramp;
+    t.peak_rate_hps = v_max_hps;
   }
   return t;
 }
 
-float profile_rate(uint32_t done, uint32_t steps, float v_max, float accel) {
-  uint32_t left = steps > done ? steps - done : 0u;
-  // Rate at the middle of the next step on the accelerating and decelerating parabolas.
-  float up = sqrtf(2.0f * accel * (float(done) + 0.5f));
-  float down = sqrtf(2.0f * accel * (float(left) - 0.5f > 0.5f ? float(left) - 0.5f : 0.5f));
-  float v = v_max;
-  if (up < v) v = up;
-  if (down < v) v = down;
-  if (v < kMinStepRate) v = kMinStepRate;
-  return v;
+uint32_t profile_rate_hps(uint32_t done, uint32_t steps, uint32_t v_max_hps, uint32_t accel_steps_s2) {
+  return rate_at_hps(done, steps, cap_half_steps(v_max_hps, accel_steps_s2), v_max_hps, accel_steps_s2);
 }
 
-uint32_t rate_to_interval_ns(float rate) {
-  if (rate < kMinStepRate) rate = kMinStepRate;
-  return uint32_t(1.0e9f / rate);
+uint32_t rate_to_interval_ns(uint32_t rate_hps) {
+  if (rate_hps < kMinStepRateHps) rate_hps = kMinStepRateHps;
+  return 2000000000u / rate_hps;
 }
 
-void Motion::start(Hal& hal, int32_t target, float v_max, float accel) {
+void Motion::start(Hal& hal, int32_t target, uint32_t v_max_hps, uint32_t accel_steps_s2) {
   int32_t pos = hal.step_position();
   target_ = target;
   down_ = target > pos;
   steps_ = uint32_t(down_ ? target - pos : pos - target);
-  v_max_ = v_max > kMaxStepRate ? kMaxStepRate : (v_max < kMinStepRate ? kMinStepRate : v_max);
-  accel_ = accel < 1.0f ? 1.0f : accel;
+  v_max_hps_ = v_max_hps > kMaxStepRateHps ? kMaxStepRateHps
+                                           : (v_max_hps < kMinStepRateHps ? kMinStepRateHps : v_max_hps);
+  accel_ = accel_steps_s2 < 1u ? 1u : accel_steps_s2;
   active_ = steps_ > 0;
   if (!active_) return;
-  float ramp = v_max_ * v_max_ / (2.0f * accel_);
-  ramp_steps_ = ramp > 4.0e9f ? 0xFFFFFFFFu : uint32_t(ramp);
-  interval_ns_ = rate_to_interval_ns(profile_rate(0, steps_, v_max_, accel_));
+  cap_k_ = cap_half_steps(v_max_hps_, accel_);
+  ramp_steps_ = cap_k_ / 2u;
+  interval_ns_ = rate_to_interval_ns(rate_at_hps(0, steps_, cap_k_, v_max_hps_, accel_));
   hal.step_start(down_, steps_, interval_ns_);
 }
 
@@ -71,11 +104,11 @@ void Motion::update(Hal& hal) {
   uint32_t done = steps_ - left;
   // Cruising (both parabolas above v_max): the interval stands, no square roots this pass.
   if (done > ramp_steps_ && left > ramp_steps_ + 1u) {
-    uint32_t cruise = rate_to_interval_ns(v_max_);
+    uint32_t cruise = rate_to_interval_ns(v_max_hps_);
     if (cruise == interval_ns_) return;
     interval_ns_ = cruise;
   } else {
-    interval_ns_ = rate_to_interval_ns(profile_rate(done, steps_, v_max_, accel_));
+    interval_ns_ = rate_to_interval_ns(rate_at_hps(done, steps_, cap_k_, v_max_hps_, accel_));
   }
   hal.step_set_interval(interval_ns_);
 }
