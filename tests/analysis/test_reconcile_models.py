@@ -3,12 +3,20 @@
 import numpy as np
 import pandas as pd
 import pytest
+from scipy import stats as sps
 
 from jamrig_analysis.io import from_frames
 from jamrig_analysis.reconcile.align import sim_curve
 from jamrig_analysis.reconcile.candidates import candidate, true_vacuum_kpa
 from jamrig_analysis.reconcile.fit import predict
-from jamrig_analysis.reconcile.locate import combined_significance, locate, previous_vacuum_kpa, within_setpoint_z
+from jamrig_analysis.reconcile.locate import (
+    _combine_t,
+    _with_common_shift,
+    combined_significance,
+    locate,
+    previous_vacuum_kpa,
+    within_setpoint_z,
+)
 from jamrig_analysis.reconcile.measure import build_context
 
 SPS = (0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0)
@@ -76,6 +84,22 @@ def test_combined_significance_is_calibrated_and_catches_a_gain():
     assert np.mean(np.array(null) >= 3.0) < 0.01
     sig, parts = combined_significance(sp, -0.3 * grip + chol @ rng.normal(size=sp.size), cov, grip)
     assert sig >= 3.0 and parts["gain"] < -3.0
+
+
+def test_a_trace_feature_shifted_alike_at_every_setpoint_is_seen_and_the_test_stays_calibrated():
+    # seven setpoints of nine cycles; per setpoint t scores of the feature's mean difference
+    rng = np.random.default_rng(3)
+    dof = np.full(7, 8.0)
+
+    def trace_z(shift_se: float) -> tuple[float, float]:
+        t = shift_se + rng.standard_t(8.0, size=7)
+        omnibus, z = _combine_t(t, dof)
+        return omnibus, _with_common_shift(omnibus, z)
+
+    null = np.array([trace_z(0.0) for _ in range(4000)])
+    assert np.mean(null[:, 1] >= 3.0) < 3 * float(sps.norm.sf(3.0))  # the combined look keeps its false-alarm rate
+    shifted = np.array([trace_z(1.8) for _ in range(400)])  # 1.8 standard errors at each setpoint, the same way
+    assert np.median(shifted[:, 1]) >= 3.5 > np.median(shifted[:, 0])
 
 
 def test_within_setpoint_history_test_finds_a_previous_cycle_dependence():

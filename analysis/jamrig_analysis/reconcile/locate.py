@@ -400,6 +400,18 @@ def _logged(df: pd.DataFrame, feature: str) -> pd.DataFrame:
     return out
 
 
+def _with_common_shift(omnibus_z: float, z: np.ndarray) -> float:
+    """The omnibus chi-square's significance and Stouffer's (sum z / sqrt k, two-sided) of the same per-setpoint
+    scores, under half the false-alarm budget each: a trace signature moves a feature the same way at every
+    setpoint (a leak's drop, an overshoot, an offset in the gauge), which the omnibus test dilutes over k degrees
+    of freedom and a common shift does not."""
+    if z.size < 2:
+        return omnibus_z
+    p_omni = float(sps.norm.sf(omnibus_z))
+    p_shift = float(2.0 * sps.norm.sf(abs(float(np.sum(z))) / np.sqrt(z.size)))
+    return p_to_z(min(1.0, 2.0 * min(p_omni, p_shift)))
+
+
 def trace_signal(al: Aligned, feature: str) -> Signal | None:
     """Difference of one per-cycle trace feature between recording and simulation (or its physical zero)."""
     if feature not in al.cycles or al.cycles[feature].isna().all():
@@ -439,6 +451,7 @@ def trace_signal(al: Aligned, feature: str) -> Signal | None:
         return None
     tab = pd.DataFrame(rows, columns=["setpoint_kpa", "difference", "se", "dof"])
     sig, z = _combine_t(tab["difference"].to_numpy() / tab["se"].to_numpy(), tab["dof"].to_numpy())
+    sig = _with_common_shift(sig, z)
     tab["z"] = z
     worst = int(np.argmax(np.abs(z)))
     ref_name = "simulation" if sims is not None else "its physical zero"
