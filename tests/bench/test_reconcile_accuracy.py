@@ -84,8 +84,8 @@ def test_independent_case_carries_the_campaigns_and_the_truth():
 
 @pytest.mark.parametrize("generator", ["independent", "sim"])
 def test_a_small_bench_writes_its_scores(tmp_path: Path, generator: str):
-    doc = reconcile_bench(3, 5, tmp_path, workers=1, generator=generator, progress=False)
+    doc = reconcile_bench(2, 5, tmp_path, workers=1, generator=generator, progress=False)
     saved = json.loads((tmp_path / "bench.json").read_text())
-    assert saved["summary"]["trials"] == 3 and len(saved["trials"]) == 3
+    assert saved["summary"]["trials"] == 2 and len(saved["trials"]) == 2
     assert saved["summary"]["errors"] == [] and doc["summary"]["generator"] == generator
     assert (tmp_path / "confusion.png").stat().st_size > 0

@@ -11,8 +11,14 @@ import numpy as np
 import pytest
 from dem_campaigns import dem_campaign
 
+from jamrig.campaign.config import load_campaign
 from jamrig.cli import main
 from jamrig.dem import run_dem
+from jamrig.dem.beds import bed_cache
+from jamrig.dem.deck import build_model, mesh_texts, settle_deck
+from jamrig.dem.jobs import DECK, HISTORY, RESTART
+from jamrig.dem.run import run_liggghts
+from jamrig.dem.scale import get_scale
 from jamrig.recording import read_recording
 from jamrig_analysis.io import load
 from jamrig_analysis.reconcile import reconcile
@@ -100,17 +106,26 @@ def test_dem_traces_are_named_by_the_dems_own_phases(dem_recording: tuple[Path, 
     assert not any(t in texts for t in ("1 home", "2 tare", "5 jam"))
 
 
-def test_a_bed_from_the_cache_grips_exactly_as_one_settled_afresh(dem_recording: tuple[Path, float],
-                                                                  tmp_path: Path) -> None:
-    # the fixture's run kept seed 1's settled bed in the session's cache: a campaign of its first setpoint on one
-    # seed reuses it, and gives the very cycle a run that settles its bed again gives
+def test_a_bed_from_the_cache_is_the_bed_a_fresh_settle_makes(dem_recording: tuple[Path, float],
+                                                               tmp_path: Path) -> None:
+    # the fixture's run kept seed 1's settled bed in the session's cache; settling that seed again by hand
+    # writes the very same restart file, and a campaign on seed 1 takes its bed from the cache and grips as the
+    # fixture's first cycle did
     campaign = tmp_path / "one.toml"
     campaign.write_text(dem_campaign("one setpoint", (10.0,), 1))
+    model = build_model(load_campaign(campaign), get_scale("ci"), 1)
+    fresh = tmp_path / "fresh"
+    fresh.mkdir()
+    (fresh / DECK).write_text(settle_deck(model, 0))
+    for name, text in mesh_texts(model).items():
+        (fresh / name).write_text(text)
+    run_liggghts(fresh, DECK, 1, HISTORY)
+    cache = bed_cache()
+    assert cache is not None
+    entry = cache.root / cache.key(settle_deck(model, 0), mesh_texts(model), 1)
+    assert (entry / RESTART).read_bytes() == (fresh / RESTART).read_bytes()
     reused = run_dem(campaign, tmp_path / "reused.h5", seeds=1, progress=False)
-    fresh = run_dem(campaign, tmp_path / "fresh.h5", seeds=1, progress=False, reuse_beds=False)
-    with h5py.File(reused, "r") as r, h5py.File(fresh, "r") as f, h5py.File(dem_recording[0], "r") as fixture:
-        assert r["dem"].attrs["settles_reused"] == 1 and f["dem"].attrs["settles_reused"] == 0
-        assert len(r["dem/settle/01"].attrs["reused_bed"]) == 64 and f["dem/settle/01"].attrs["reused_bed"] == ""
-        assert r["dem/settle/01/history"][()] == f["dem/settle/01/history"][()]
-        assert np.array_equal(r["cycles/0001/force_n"][()], f["cycles/0001/force_n"][()])
+    with h5py.File(reused, "r") as r, h5py.File(dem_recording[0], "r") as fixture:
+        assert r["dem"].attrs["settles_reused"] == 1 and r["dem/settle/01"].attrs["reused_bed"] == entry.name
+        assert r["dem/settle/01/history"][()].decode() == (fresh / HISTORY).read_text()
         assert np.array_equal(r["cycles/0001/force_n"][()], fixture["cycles/0001/force_n"][()])
