@@ -13,6 +13,7 @@ CYCLES_PER_MS = TICK_CYCLES  # 16 MHz
 ABORT_TARGET_MS = 1.0  # ABORT to vent valve open
 OVER_VACUUM_TARGET_MS = 5.0
 HEARTBEAT_MARGIN_MS = 5.0
+RESTORE_TRIES = 5  # CLEAR_FAULT + SET_CONFIG rounds to put the watchdog back after the heartbeat test
 
 
 @dataclass(frozen=True)
@@ -62,6 +63,23 @@ def abort_to_vent(dev: HilDevice, probe: Probe) -> Timing:
                   ABORT_TARGET_MS)
 
 
+def _restore_heartbeat(probe: Probe, timeout_ms: int, tries: int = RESTORE_TRIES) -> None:
+    """Clear the heartbeat fault and put the previous watchdog timeout back. On a loaded machine the host's
+    keepalive can stall past the short timeout again between CLEAR_FAULT and SET_CONFIG (the device then NAKs
+    the SET_CONFIG as faulted): each try clears the new fault and sends the SET_CONFIG again."""
+    for _ in range(tries):
+        probe.ack(m.ClearFault())
+        cur = probe.config()
+        new = m.DeviceConfig(**{**{k: getattr(cur, k) for k in m.DeviceConfig.LIMITS},
+                                "heartbeat_timeout_ms": timeout_ms})
+        r = probe.request(m.SetConfig(config=new))
+        if isinstance(r, m.Ack) and r.command_id == m.SetConfig.ID:
+            return
+        if not (isinstance(r, m.Nak) and r.error == m.NakCode.FAULTED):
+            raise AssertionError(f"SET_CONFIG: expected ACK, got {r}")
+    raise AssertionError(f"the heartbeat watchdog tripped again on each of {tries} tries to restore it")
+
+
 def heartbeat_to_safe(dev: HilDevice, probe: Probe, timeout_ms: int = 500) -> Timing:
     """Host silent while a vacuum target holds: from its last frame's last byte to the safe state.
     Leaves the device idle with its previous heartbeat timeout."""
@@ -77,8 +95,7 @@ def heartbeat_to_safe(dev: HilDevice, probe: Probe, timeout_ms: int = 500) -> Ti
         probe.wait_event(lambda e: isinstance(e, m.Fault) and e.code == m.FaultCode.HEARTBEAT_LOST, 20.0, since)
     finally:
         probe.heartbeat_s = hb
-    probe.ack(m.ClearFault())
-    probe.configure(heartbeat_timeout_ms=before)
+    _restore_heartbeat(probe, before)
     entries = [e for e in dev.safety()["safe_entries"] if e["cycle"] > known]
     if not entries:
         raise AssertionError("heartbeat_lost reported but no safe-state entry seen on the pins")
