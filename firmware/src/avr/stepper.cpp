@@ -38,13 +38,24 @@ volatile uint32_t g_ticks_left = 0;  // low-phase ticks still to load after the 
 volatile uint16_t g_high_top = 19;   // high phase, OCR1A value
 volatile uint32_t g_low_ticks = 80;  // low phase, ticks
 
-// Splits an interval (32 us floor: far below the 50 us of the core's fastest rate) into the phases.
-inline void set_interval_ticks(uint32_t ns) {
+// An interval (32 us floor: far below the 50 us of the core's fastest rate) split into the phases.
+struct Phases {
+  uint16_t high_top;
+  uint32_t low_ticks;
+};
+
+// Computed before interrupts are turned off: the division takes some 40 us, during which a 1 Mbaud UART
+// would lose four byte times and the line its streaming headroom.
+inline Phases phases_of(uint32_t ns) {
   uint32_t iv = ns / 500UL;
   if (iv < 64UL) iv = 64UL;
   uint16_t high = iv / 2U > kMaxHighTicks ? kMaxHighTicks : uint16_t(iv / 2U);
-  g_high_top = uint16_t(high - 1U);
-  g_low_ticks = iv - high;
+  return Phases{uint16_t(high - 1U), iv - high};
+}
+
+inline void set_phases(const Phases& p) {
+  g_high_top = p.high_top;
+  g_low_ticks = p.low_ticks;
 }
 
 // Sets the running period's TOP (the counter is a few ticks into it: the interrupt runs long
@@ -139,6 +150,7 @@ void stepper_init() {
 }
 
 void stepper_start(bool down, uint32_t steps, uint32_t interval_ns) {
+  Phases ph = phases_of(interval_ns);
   uint8_t sreg = SREG;
   cli();
   halt();
@@ -151,7 +163,7 @@ void stepper_start(bool down, uint32_t steps, uint32_t interval_ns) {
   g_dir = down ? 1 : -1;
   g_remaining = steps;
   g_last = false;
-  set_interval_ticks(interval_ns);
+  set_phases(ph);
   // The first low phase starts now: the first step comes one interval after the start.
   g_high = false;
   g_ticks_left = g_low_ticks + g_high_top + 1U;
@@ -164,9 +176,10 @@ void stepper_start(bool down, uint32_t steps, uint32_t interval_ns) {
 }
 
 void stepper_set_interval(uint32_t interval_ns) {
+  Phases ph = phases_of(interval_ns);
   uint8_t sreg = SREG;
   cli();
-  set_interval_ticks(interval_ns);
+  set_phases(ph);
   SREG = sreg;
 }
 
