@@ -47,8 +47,8 @@ bool cycle_valid(const proto::CycleParams& p, const proto::DeviceConfig& c);
 // without 64-bit arithmetic.
 int32_t um_to_steps(int32_t um, uint16_t steps_per_mm);
 
-// A rate in um/s (or um/s^2) times `per_um` per micrometre (steps_per_mm / 1000, scaled by `scale`), rounded
-// down: um_rate * steps_per_mm * scale / 1000 in 32 bits for any u32 rate and u16 steps_per_mm, saturating.
+// um_rate * steps_per_mm * scale / 1000, rounded down: a rate in um/s (or um/s^2) in steps (scale 1) or
+// half-steps (scale 2), in 32 bits for any u32 rate and u16 steps_per_mm, saturating.
 inline uint32_t um_rate_scaled(uint32_t um_rate, uint16_t steps_per_mm, uint32_t scale) {
   uint32_t whole = um_rate / 1000u, part = um_rate % 1000u;
   uint32_t spm = uint32_t(steps_per_mm) * scale;

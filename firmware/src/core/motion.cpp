@@ -18,15 +18,10 @@ JAMRIG_NOINLINE uint32_t isqrt32(uint32_t x) {
   return r;
 }
 
-uint32_t ramp_steps(uint32_t v_max_hps, uint32_t accel_steps_s2) {
-  // v^2 / 2a with v = v_max_hps / 2: v_max_hps^2 / 8a (v_max_hps <= 40000, so the square fits)
-  return v_max_hps * v_max_hps / (8u * accel_steps_s2);
-}
-
 namespace {
 
 // Half-steps k from rest beyond which the parabola v = sqrt(2 a (k / 2)) (in half-steps/s sqrt(4 a k)) is above
-// v_max: v_max_hps^2 / 4a (v_max_hps <= 40000, so the square fits).
+// v_max: v_max_hps^2 / 4a (v_max_hps <= 40000, so the square fits); half of it is the ramp's steps, v^2 / 2a.
 uint32_t cap_half_steps(uint32_t v_max_hps, uint32_t accel) { return v_max_hps * v_max_hps / (4u * accel); }
 
 // Rate on that parabola k half-steps from rest, capped at v_max_hps; below the cap 4 a k <= v_max_hps^2 fits
@@ -52,14 +47,14 @@ uint32_t rate_at_hps(uint32_t done, uint32_t steps, uint32_t cap_k, uint32_t v_m
 Trapezoid plan_trapezoid(uint32_t steps, uint32_t v_max_hps, uint32_t accel_steps_s2) {
   Trapezoid t;
   t.steps = steps;
-  uint32_t ramp = ramp_steps(v_max_hps, accel_steps_s2);
+  uint32_t cap_k = cap_half_steps(v_max_hps, accel_steps_s2);
+  uint32_t ramp = cap_k / 2u;
   if (ramp > steps) ramp = steps;
   if (2u * ramp >= steps) {
     t.accel_steps = steps / 2u;
     t.decel_steps = steps - t.accel_steps;
     t.cruise_steps = 0;
-    t.peak_rate_hps = parabola_hps(2u * t.accel_steps, cap_half_steps(v_max_hps, accel_steps_s2), v_max_hps,
-                                   accel_steps_s2);
+    t.peak_rate_hps = parabola_hps(2u * t.accel_steps, cap_k, v_max_hps, accel_steps_s2);
   } else {
     t.accel_steps = ramp;
     t.decel_steps = ramp;

@@ -22,9 +22,6 @@ struct Trapezoid {
 // floor(sqrt(x)).
 uint32_t isqrt32(uint32_t x);
 
-// Steps to reach v_max_hps from rest at accel: v^2 / 2a, rounded down.
-uint32_t ramp_steps(uint32_t v_max_hps, uint32_t accel_steps_s2);
-
 // Plans a move from rest to rest with rate limit v_max_hps and acceleration accel (steps/s^2, at least 1);
 // v_max_hps within [kMinStepRateHps, kMaxStepRateHps].
 Trapezoid plan_trapezoid(uint32_t steps, uint32_t v_max_hps, uint32_t accel_steps_s2);

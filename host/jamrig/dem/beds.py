@@ -31,6 +31,7 @@ from jamrig.dem.run import LIGGGHTS, LOG, SCREEN
 
 CACHE_ENV = "JAMRIG_DEM_BED_CACHE"
 META = "bed.json"
+SETTLE_FILES = (RESTART, HISTORY, SCREEN, LOG)  # what a settle run leaves that later runs read or the recording keeps
 
 
 def default_root() -> Path | None:
@@ -57,7 +58,7 @@ class BedCache:
     """Settle outputs by the hash of their inputs, under `root`."""
 
     root: Path
-    files: tuple[str, ...]  # what a settle run leaves that later runs read or the recording keeps
+    files: tuple[str, ...] = SETTLE_FILES
 
     def key(self, deck: str, meshes: dict[str, str], ranks: int) -> str:
         """SHA-256 of everything that determines the settled bed."""
@@ -112,4 +113,4 @@ class BedCache:
 def bed_cache(enabled: bool = True) -> BedCache | None:
     """The cache run_dem uses (None when disabled by the flag or the environment)."""
     root = default_root() if enabled else None
-    return BedCache(root, (RESTART, HISTORY, SCREEN, LOG)) if root is not None else None
+    return BedCache(root) if root is not None else None

@@ -145,8 +145,8 @@ def _run_local(base: Path, jobs: list[Job], model: DemModel, np: int, prog: _Pro
         prog.bar.set_postfix_str(f"seed {k + 1}/{model.n_seeds}: insert, settle, cube in")
         wall, reused = _settle(sdir, deck, model, np, prog, cache)
         gather.settle(sjob, deck, _Done.read(sdir, wall), reused)
-        prog.finish_run(model.steps.settle_run, f"seed {k + 1}: settled bed reused ({cache.root if cache else ''})"
-                        if reused else f"seed {k + 1} settled in {wall:.1f} s")
+        prog.finish_run(model.steps.settle_run, f"seed {k + 1}: settled bed reused from the cache" if reused
+                        else f"seed {k + 1} settled in {wall:.1f} s")
         for pjob in (j for j in jobs if j.kind == "pressure" and j.after == sjob.folder):
             sp = float(pjob.setpoint_kpa or 0.0)
             pdir, pdeck = write_job(base, model, pjob)

@@ -69,10 +69,7 @@ def _restore_heartbeat(probe: Probe, timeout_ms: int, tries: int = RESTORE_TRIES
     the SET_CONFIG as faulted): each try clears the new fault and sends the SET_CONFIG again."""
     for _ in range(tries):
         probe.ack(m.ClearFault())
-        cur = probe.config()
-        new = m.DeviceConfig(**{**{k: getattr(cur, k) for k in m.DeviceConfig.LIMITS},
-                                "heartbeat_timeout_ms": timeout_ms})
-        r = probe.request(m.SetConfig(config=new))
+        r = probe.request(m.SetConfig(config=probe.changed_config(heartbeat_timeout_ms=timeout_ms)))
         if isinstance(r, m.Ack) and r.command_id == m.SetConfig.ID:
             return
         if not (isinstance(r, m.Nak) and r.error == m.NakCode.FAULTED):

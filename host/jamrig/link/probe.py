@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import serial
 from cobs import cobs
@@ -160,9 +160,12 @@ class Probe:
         assert isinstance(cfg, m.Config), cfg
         return cfg.config
 
+    def changed_config(self, **changes: int) -> m.DeviceConfig:
+        """GET_CONFIG with some fields changed (nothing sent but the GET_CONFIG)."""
+        return replace(self.config(), **changes)
+
     def configure(self, **changes: int) -> m.DeviceConfig:
         """GET_CONFIG, change some fields, SET_CONFIG (must be ACKed)."""
-        cur = self.config()
-        new = m.DeviceConfig(**{**{k: getattr(cur, k) for k in m.DeviceConfig.LIMITS}, **changes})
+        new = self.changed_config(**changes)
         self.ack(m.SetConfig(config=new))
         return new
