@@ -19,7 +19,6 @@ import schema as sch
 ROOT = Path(__file__).resolve().parent.parent
 PY_OUT = ROOT / "host" / "jamrig" / "protocol" / "messages.py"
 CPP_OUT = ROOT / "firmware" / "src" / "protocol" / "messages_gen.h"
-CRC_OUT = ROOT / "firmware" / "src" / "protocol" / "crc_table_gen.h"
 CONTRACT_PY_OUT = ROOT / "host" / "jamrig" / "protocol" / "contract.py"
 CONTRACT_CPP_OUT = ROOT / "firmware" / "src" / "protocol" / "contract_gen.h"
 DEVICE_MD = ROOT / "protocol" / "DEVICE.md"
@@ -333,6 +332,7 @@ def gen_cpp(s: sch.Schema) -> str:
         f"constexpr uint32_t kSchemaHash = 0x{s.hash32:08X}UL;",
         f"constexpr size_t kHeaderBytes = {s.header_bytes};",
         "constexpr size_t kCrcBytes = 2;",
+        *crc_constants(s),
         f"constexpr size_t kMaxPayload = {s.max_payload};",
         f"constexpr size_t kMaxFrame = {frame};  // decoded: header + payload + CRC",
         f"constexpr size_t kMaxWire = {wire};  // COBS-encoded frame plus its 0x00 delimiter",
@@ -489,46 +489,14 @@ def gen_cpp(s: sch.Schema) -> str:
     return "\n".join(o)
 
 
-def crc_table(poly: int) -> list[int]:
-    """The byte-at-a-time table of an unreflected 16-bit CRC: entry i is the CRC register after
-    shifting the byte i through it from zero."""
-    table = []
-    for i in range(256):
-        c = i << 8
-        for _ in range(8):
-            c = ((c << 1) ^ poly) if c & 0x8000 else (c << 1)
-            c &= 0xFFFF
-        table.append(c)
-    return table
-
-
-def gen_crc_table(s: sch.Schema) -> str:
+def crc_constants(s: sch.Schema) -> list[str]:
+    """The schema's CRC as C++ constants (frame.cpp computes it; on the AVR with avr-libc's step)."""
     name = s.raw["protocol"]["crc"]
     if name not in CRCS:
         raise SystemExit(f"messages.toml: crc = {name!r}: known are {', '.join(CRCS)}")
     _, poly, init = CRCS[name]
-    rows = []
-    table = crc_table(poly)
-    for i in range(0, 256, 8):
-        rows.append("    " + ", ".join(f"0x{v:04X}" for v in table[i:i + 8]) + ",")
-    return "\n".join([
-        f"// {BANNER}",
-        f"// {name} (polynomial 0x{poly:04X}, initial 0x{init:04X}) one byte at a time: entry i is the",
-        "// register after shifting byte i through it. Included by frame.cpp only; in flash on the AVR.",
-        "#pragma once",
-        "#include <stdint.h>",
-        "",
-        "namespace jamrig {",
-        "namespace proto {",
-        "",
-        "JAMRIG_CRC_TABLE_ATTR const uint16_t kCrcTable[256] = {",
-        *rows,
-        "};",
-        "",
-        "}  // namespace proto",
-        "}  // namespace jamrig",
-        "",
-    ])
+    return [f"constexpr uint16_t kCrcPolynomial = 0x{poly:04X};  // {name}: unreflected, no final xor",
+            f"constexpr uint16_t kCrcInit = 0x{init:04X};"]
 
 
 # ------------------------------------------------------------------------------ device contract
@@ -682,7 +650,6 @@ def outputs() -> dict[Path, str]:
     return {
         PY_OUT: gen_python(s),
         CPP_OUT: gen_cpp(s),
-        CRC_OUT: gen_crc_table(s),
         CONTRACT_PY_OUT: gen_contract_python(s),
         CONTRACT_CPP_OUT: gen_contract_cpp(s),
         DEVICE_MD: gen_device_md(s, DEVICE_MD.read_text()),

@@ -2,14 +2,8 @@
 #include "frame.h"
 
 #if defined(__AVR__)
-#include <avr/pgmspace.h>
-#define JAMRIG_CRC_TABLE_ATTR PROGMEM
-#define JAMRIG_CRC_TABLE_READ(p) pgm_read_word(p)
-#else
-#define JAMRIG_CRC_TABLE_ATTR
-#define JAMRIG_CRC_TABLE_READ(p) (*(p))
+#include <util/crc16.h>
 #endif
-#include "crc_table_gen.h"
 
 // The per-byte steps must inline into their loops whatever the inlining limit (the firmware
 // builds with -finline-limit=3): a call per byte would double the cost of a frame.
@@ -24,11 +18,19 @@ namespace proto {
 
 namespace {
 
-// One byte into the CRC, from the table protocol/generate.py writes (on the AVR 22 cycles a byte,
-// against 51 for the shift-and-xor form).
+// One byte into the CRC (the schema's: messages_gen.h). On the AVR avr-libc's _crc_xmodem_update,
+// the same polynomial without a table: 23 cycles a byte and no flash for 256 entries; elsewhere
+// the shift-and-xor form SPEC.md gives.
+#if defined(__AVR__)
+static_assert(kCrcPolynomial == 0x1021, "_crc_xmodem_update shifts the polynomial 0x1021");
+JAMRIG_INLINE uint16_t crc_step(uint16_t crc, uint8_t b) { return _crc_xmodem_update(crc, b); }
+#else
 JAMRIG_INLINE uint16_t crc_step(uint16_t crc, uint8_t b) {
-  return uint16_t((crc << 8) ^ JAMRIG_CRC_TABLE_READ(&kCrcTable[uint8_t(uint8_t(crc >> 8) ^ b)]));
+  crc = uint16_t(crc ^ (uint16_t(b) << 8));
+  for (uint8_t i = 0; i < 8; ++i) crc = (crc & 0x8000) ? uint16_t((crc << 1) ^ kCrcPolynomial) : uint16_t(crc << 1);
+  return crc;
 }
+#endif
 
 }  // namespace
 
@@ -69,14 +71,14 @@ JAMRIG_INLINE void cobs_put(uint8_t*& code_at, uint8_t*& o, uint8_t& code, uint8
 }
 
 // COBS with the CRC computed on the way: one pass over the frame's bytes (header, payload pieces,
-// then the CRC itself), on the AVR about 37 cycles a byte.
+// then the CRC itself), on the AVR 36 cycles a byte.
 struct CobsCrcWriter {
   uint8_t* code_at;
   uint8_t* o;
   uint8_t code;
   uint16_t crc;
 
-  explicit CobsCrcWriter(uint8_t* wire) : code_at(wire), o(wire + 1), code(1), crc(0xFFFF) {}
+  explicit CobsCrcWriter(uint8_t* wire) : code_at(wire), o(wire + 1), code(1), crc(kCrcInit) {}
 
   void put_crc(const uint8_t* p, size_t n) {
     uint8_t* ca = code_at;
@@ -85,28 +87,42 @@ struct CobsCrcWriter {
     uint16_t r = crc;
     const uint8_t* end = p + n;
 #if defined(__AVR__)
-    // The loop below, by hand: 28 cycles a byte against 41 for avr-gcc's (which cannot keep the
-    // output pointer in Y with post-increment). Same steps, same order: CRC from the table, then
-    // the byte copied or its run closed. make test proves it byte for byte against the C loop
-    // (tests/hil/test_frame_avr.py runs this file in simavr on the golden vectors).
-    uint8_t hi = uint8_t(r >> 8), lo = uint8_t(r), b, t;
+    // The loop below, by hand: 36 cycles a byte (avr-gcc's own keeps the output pointer out of Y
+    // and its post-increment, and costs more). Same steps, same order: the CRC step (avr-libc's
+    // _crc_xmodem_update, instruction for instruction), then the byte copied or its run closed.
+    // make test proves it byte for byte against the C loop (tests/hil/test_frame_avr.py runs this
+    // file in simavr on the golden vectors).
+    uint8_t hi = uint8_t(r >> 8), lo = uint8_t(r), b;  // r30, r31: the step's temporaries
     __asm__ __volatile__(
         "1: cp %A[p], %A[end]\n\t"
         "cpc %B[p], %B[end]\n\t"
         "breq 9f\n\t"
         "ld %[b], X+\n\t"
-        "mov r30, %[hi]\n\t"
-        "eor r30, %[b]\n\t"
-        "ldi r31, 0\n\t"
-        "lsl r30\n\t"
+        "eor %[hi], %[b]\n\t"
+        "mov r0, %[hi]\n\t"
+        "swap r0\n\t"
+        "mov r30, r0\n\t"
+        "andi r30, 0x0f\n\t"
+        "eor r30, %[hi]\n\t"
+        "mov r31, %[hi]\n\t"
+        "eor r31, r0\n\t"
+        "lsl r31\n\t"
+        "andi r31, 0xe0\n\t"
+        "eor r30, r31\n\t"
+        "mov r31, r0\n\t"
+        "eor r31, %[hi]\n\t"
+        "andi r31, 0xf0\n\t"
+        "lsr r31\n\t"
+        "mov r0, %[hi]\n\t"
+        "lsl r0\n\t"
         "rol r31\n\t"
-        "subi r30, lo8(-(%[tab]))\n\t"
-        "sbci r31, hi8(-(%[tab]))\n\t"
-        "lpm %[t], Z+\n\t"
-        "lpm r31, Z\n\t"
-        "eor r31, %[lo]\n\t"
-        "mov %[hi], r31\n\t"
-        "mov %[lo], %[t]\n\t"
+        "lsr %[hi]\n\t"
+        "lsr %[hi]\n\t"
+        "lsr %[hi]\n\t"
+        "andi %[hi], 0x1f\n\t"
+        "eor %[hi], r31\n\t"
+        "eor %[hi], %[lo]\n\t"
+        "mov %[lo], r30\n\t"
         "tst %[b]\n\t"
         "breq 2f\n\t"
         "st Y+, %[b]\n\t"
@@ -120,10 +136,9 @@ struct CobsCrcWriter {
         "ldi %[c], 1\n\t"
         "rjmp 1b\n\t"
         "9:\n\t"
-        : [p] "+x"(p), [op] "+y"(op), [ca] "+r"(ca), [c] "+d"(c), [hi] "+r"(hi), [lo] "+r"(lo), [b] "=&r"(b),
-          [t] "=&r"(t)
-        : [end] "r"(end), [tab] "i"(kCrcTable)
-        : "r30", "r31", "memory");
+        : [p] "+x"(p), [op] "+y"(op), [ca] "+r"(ca), [c] "+d"(c), [hi] "+d"(hi), [lo] "+r"(lo), [b] "=&r"(b)
+        : [end] "r"(end)
+        : "r0", "r30", "r31", "memory");
     r = uint16_t((uint16_t(hi) << 8) | lo);
 #else
     while (p != end) {

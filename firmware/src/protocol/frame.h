@@ -9,9 +9,8 @@
 namespace jamrig {
 namespace proto {
 
-// CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final xor), a byte at a time
-// from a 256-entry table (in flash on the AVR: a 121-byte SAMPLES frame in 0.17 ms).
-uint16_t crc16_ccitt_false(const uint8_t* data, size_t n, uint16_t crc = 0xFFFF);
+// CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final xor), a byte at a time.
+uint16_t crc16_ccitt_false(const uint8_t* data, size_t n, uint16_t crc = kCrcInit);
 
 // COBS-encodes n bytes into out (room for n + n / 254 + 1); returns the encoded length.
 size_t cobs_encode(const uint8_t* in, size_t n, uint8_t* out);
