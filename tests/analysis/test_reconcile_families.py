@@ -1,6 +1,8 @@
 """reconcile's families on shapes its classic laws do not have, two effects at once, summaries, thin data and
 out-of-vocabulary physics (campaigns built from holding-force laws here, not by jamrig.sim)."""
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 from campaigns import (
@@ -14,14 +16,17 @@ from campaigns import (
     traces,
 )
 
+from jamrig.bench.reconcile_accuracy import independent_case
 from jamrig_analysis.io import from_frames
 from jamrig_analysis.reconcile import Report
 from jamrig_analysis.reconcile import reconcile_data as _reconcile_data
 from jamrig_analysis.reconcile.align import align
 from jamrig_analysis.reconcile.candidates import candidate
+from jamrig_analysis.reconcile.diagnose import diagnose
 from jamrig_analysis.reconcile.fit import fit_model
 from jamrig_analysis.reconcile.locate import locate
 from jamrig_analysis.reconcile.measure import build_context
+from jamrig_analysis.reconcile.select import _common_effect
 
 
 def reconcile_data(sim, real, out) -> Report:
@@ -294,3 +299,29 @@ def test_effective_degrees_of_freedom_count_what_the_data_resolve():
     assert abs(shaped["exponential"].df - 2.0) < 0.05  # two interior parameters
     assert 2.0 <= shaped["monotone"].df <= ctx.vacuum_knots.size - 1  # the level sets the data resolve
     assert shaped["monotone"].chi2 < shaped["exponential"].chi2  # a flexible member fits at least as close
+
+
+def test_the_effect_every_equally_good_pair_shares_is_named_and_the_second_left_open():
+    # a blind case (independent generator): a 0.22 kPa gauge offset, plus a soft load-cell saturation far too weak
+    # to identify (delta chi2 ~13); offset + stretch and offset + rate dependence fit equally well
+    case = independent_case(193, 7)
+    assert case.truth == ["pressure_offset", "load_cell_saturation"]
+    al = align(case.sim, case.real)
+    dg = diagnose(al, locate(al))
+    assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["pressure_offset"]
+    (caveat,) = [c for c in dg.choice.caveats if "second effect" in c]
+    assert "cannot tell membrane_stretch from rate_dependence" in caveat
+    assert dg.after is not None and dg.after.kind == "joint+discrepancy"  # the remainder, labelled
+
+
+def test_an_ambiguity_about_more_than_the_second_effect_names_nothing():
+    def m(*families: str) -> SimpleNamespace:
+        return SimpleNamespace(families=families)
+
+    best, single = m("pressure_offset", "membrane_stretch"), m("pressure_offset")
+    ranked = [(-10.0, best), (-9.0, m("pressure_offset", "rate_dependence")), (40.0, single), (45.0, m("wear"))]
+    assert _common_effect(best, [ranked[1][1]], ranked, base=60.0) == (40.0, single)
+    assert _common_effect(best, [ranked[1][1]], ranked, base=45.0) is None  # the shared effect alone gains < 10
+    assert _common_effect(best, [m("seal_suction", "membrane_stretch"), m("pressure_offset", "wear")], ranked,
+                          base=60.0) is None  # no effect common to every rival
+    assert _common_effect(best, [m("wear")], ranked, base=60.0) is None  # a single rival: not a second-effect doubt

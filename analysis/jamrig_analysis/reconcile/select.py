@@ -5,8 +5,11 @@ signals it explains (each detected trace feature a family shows, z^2 capped) - a
 the lift speeds differ + PAIR_PENALTY per effect beyond the first. The best-scoring model is named when it gains
 >= BIC_MIN_GAIN over the simulation as is, predicts held-out setpoints and repeats at least as well, and leaves no
 structured residual; a model that leaves structure but explains most of the mismatch is named with that caveat
-(its structure located). Otherwise the verdict is `unexplained` (a reference shape that fits as well as any
-family, or nothing that fits) or, without enough data to test, `insufficient_data`.
+(its structure located). When pairs fit equally well (within BIC_AMBIGUOUS) and all share one effect, that
+effect is named alone (it must still gain BIC_MIN_GAIN and cross-validate), with the caveat that a second effect
+is needed but not identified, and the rest goes to the labelled non-parametric discrepancy. Otherwise the verdict
+is `unexplained` (a reference shape that fits as well as any family, rival models that share no effect, or
+nothing that fits) or, without enough data to test, `insufficient_data`.
 """
 
 from __future__ import annotations
@@ -308,6 +311,22 @@ def underpowered(al: Aligned) -> list[str]:
             f"unseen; about {more} repeats and seeds per setpoint (has {int(best['repeats'])}) would see it"]
 
 
+def _common_effect(best: ModelFit, rivals: list[ModelFit], ranked: list[tuple[float, ModelFit]],
+                   base: float) -> tuple[float, ModelFit] | None:
+    """(score, model) of the one effect that the best pair and every pair as good as it share, where that effect
+    alone still improves on the simulation by BIC_MIN_GAIN; None when the ambiguity is about more than the
+    second effect."""
+    if len(best.families) != 2 or any(len(m.families) != 2 for m in rivals):
+        return None
+    shared = set(best.families).intersection(*(set(m.families) for m in rivals))
+    if len(shared) != 1:
+        return None
+    singles = [(s, m) for s, m in ranked if tuple(m.families) == tuple(shared)]
+    if not singles or base - singles[0][0] < BIC_MIN_GAIN:
+        return None
+    return singles[0]
+
+
 def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray, sigma: np.ndarray,
            sigma_real: np.ndarray) -> Choice:
     """The verdict: none, insufficient_data, unexplained or a named model of one or two effects."""
@@ -396,15 +415,32 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
                               "in the rig, not in the list")
     choice.trend_z = trend_z(al, y - best.prediction, sigma)
     structured = choice.structure_z >= STRUCTURE_Z or choice.trend_z >= TREND_Z
-    if ok and len(ranked) > 1:
-        for s2, m2 in ranked[1:]:
-            if s2 - best_score >= BIC_AMBIGUOUS:
-                break
-            if not (set(m2.families) <= set(best.families) or set(best.families) <= set(m2.families)):
+    rivals = [(s2, m2) for s2, m2 in ranked[1:] if s2 - best_score < BIC_AMBIGUOUS
+              and not (set(m2.families) <= set(best.families) or set(best.families) <= set(m2.families))]
+    if ok and rivals:
+        common = _common_effect(best, [m for _, m in rivals], ranked, base)
+        if common is None:
+            ok = False
+            s2, m2 = rivals[0]
+            choice.reasons.append(f"data cannot tell {best.label} from {m2.label} (delta score "
+                                  f"{s2 - best_score:.1f})")
+        else:
+            s1, single = common
+            (name,) = single.families
+            seconds = sorted({f for m in (best, *(m for _, m in rivals)) for f in m.families} - {name})
+            choice.caveats.append(
+                f"a second effect beside {name} is needed (score {s1 - best_score:.1f} better with one) but the "
+                f"data cannot tell {' from '.join(seconds)}: {name} is named alone and the rest is left to the "
+                "non-parametric discrepancy")
+            best_score, best, gain = s1, single, base - s1
+            choice.model = single
+            choice.leaves_structure = True
+            structured = False
+            cross_validate(single, ctx, y, sigma, groups)
+            if single.cv_score >= none_fit.cv_score:
                 ok = False
-                choice.reasons.append(f"data cannot tell {best.label} from {m2.label} (delta score "
-                                      f"{s2 - best_score:.1f})")
-                break
+                choice.reasons.append(f"{single.label} alone does not predict held-out setpoints/repeats better "
+                                      "than the simulation")
     if ok and structured:
         excess = none_fit.chi2 - y.size
         share = (none_fit.chi2 - best.chi2) / excess if excess > 0 else 0.0
