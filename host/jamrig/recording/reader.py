@@ -8,13 +8,16 @@ import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import h5py
 import numpy as np
-import pandas as pd
 
 from jamrig.recording.model import SCHEMA, TRACE_COLUMNS, CycleData
 from jamrig.recording.transaction import UnsafePath, recover, undo_path
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 TRACE_CSV_COLUMNS = ["setpoint_kpa", "repeat", "t_s", "position_mm", "pressure_kpa", "force_n", "phase"]
 SUMMARY_CSV_COLUMNS = ["setpoint_kpa", "repeat", "peak_force_n"]
@@ -75,6 +78,8 @@ class Recording:
 
     def trace_frame(self) -> pd.DataFrame:
         """Long trace table of the complete cycles (the `jamrig export --csv` columns)."""
+        import pandas as pd  # here, not at the top: recording and status need no pandas
+
         parts = []
         for c in self.complete():
             n = c.n_samples
@@ -89,6 +94,8 @@ class Recording:
         return pd.concat(parts, ignore_index=True)[TRACE_CSV_COLUMNS]
 
     def summary_frame(self) -> pd.DataFrame:
+        import pandas as pd
+
         rows = [(c.setpoint_kpa, c.repeat, c.peak_force_n) for c in self.complete()]
         return pd.DataFrame(rows, columns=SUMMARY_CSV_COLUMNS)
 
