@@ -13,6 +13,7 @@ virtual second) cannot carry the telemetry, exactly as on the real link.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import os
 import select
@@ -26,7 +27,8 @@ from jamrig.sim.firmware import SimFirmware
 from jamrig.sim.params import RigParams
 from jamrig.sim.plant import PlantFaults
 
-BATCH_TICKS = 5  # ticks between two polls of the pty
+BATCH_TICKS = 5  # ticks between two looks at the bytes received
+RX_POLL_S = 0.05  # the receiving thread's wait for host bytes before it checks for stop
 WIRE_BACKLOG = 16384  # bytes waiting for the host before the virtual clock pauses
 WRITE_CHUNK = 2048  # bytes gathered before a write to the pty ...
 WRITE_LATENCY_S = 0.001  # ... or this long on the wall clock since the last write
@@ -47,7 +49,10 @@ class SimDevice:
         self.firmware = SimFirmware(rig, self.effects, seed, baud)
         self.lock = threading.Lock()
         self._thread: threading.Thread | None = None
+        self._rx_thread: threading.Thread | None = None
         self._stop = threading.Event()
+        self._inbox: collections.deque[bytes] = collections.deque()  # host bytes, from the receiving thread
+        self._rx_event = threading.Event()  # set when the inbox has bytes: wakes an idle device loop
         self._master = -1
         self._slave = -1
         self.port = ""
@@ -65,15 +70,18 @@ class SimDevice:
         os.set_blocking(self._master, False)
         self.port = os.ttyname(self._slave)
         self._thread = threading.Thread(target=self._run, name=f"SimDevice {self.port}", daemon=True)
+        self._rx_thread = threading.Thread(target=self._receive, name=f"SimDevice rx {self.port}", daemon=True)
+        self._rx_thread.start()
         self._thread.start()
         return self.port
 
     def stop(self) -> None:
         """Stop the thread and close the pty."""
         self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5.0)
-            self._thread = None
+        for th in (self._thread, self._rx_thread):
+            if th is not None:
+                th.join(timeout=5.0)
+        self._thread = self._rx_thread = None
         for fd in (self._master, self._slave):
             if fd >= 0:
                 with contextlib.suppress(OSError):
@@ -121,6 +129,23 @@ class SimDevice:
             self.error = exc
             raise
 
+    def _receive(self) -> None:
+        """Waits on the pty for the host's bytes and queues them for the device loop, which so polls no file
+        descriptor (a read of an empty pty costs as much as several ticks)."""
+        master = self._master
+        while not self._stop.is_set():
+            try:
+                ready, _, _ = select.select([master], [], [], RX_POLL_S)
+                data = os.read(master, 4096) if ready else b""
+            except (BlockingIOError, InterruptedError):
+                continue
+            except (OSError, ValueError):  # the pty closing under us: wait for stop rather than spin
+                self._stop.wait(RX_POLL_S)
+                continue
+            if data:
+                self._inbox.append(data)
+                self._rx_event.set()
+
     def _loop(self) -> None:
         fw = self.firmware
         master = self._master
@@ -131,15 +156,11 @@ class SimDevice:
         while not self._stop.is_set():
             now = time.monotonic()
             self.wall_s = now - t_start
-            try:
-                data = os.read(master, 4096)
-            except (BlockingIOError, InterruptedError):
-                data = b""
-            except OSError:
-                data = b""
-            if data:
+            if self._inbox:
+                self._rx_event.clear()
                 with self.lock:
-                    fw.feed(data)
+                    while self._inbox:
+                        fw.feed(self._inbox.popleft())
             if fw.wire and (len(fw.wire) >= WRITE_CHUNK or now - last_write >= WRITE_LATENCY_S):
                 last_write = now
                 try:
@@ -150,7 +171,7 @@ class SimDevice:
                 except OSError:
                     fw.wire.clear()
             if len(fw.wire) > WIRE_BACKLOG:
-                select.select([master], [master], [], 0.005)
+                select.select([], [master], [], 0.005)
                 anchor_speed = -1.0
                 continue
             busy = fw.task is not None or fw.target_pa is not None or fw.motion.active
@@ -161,7 +182,7 @@ class SimDevice:
                 allowed_us = anchor_virt + (now - anchor_wall) * speed * 1e6
                 ahead_us = fw.t_us - allowed_us
                 if ahead_us >= 1000:
-                    select.select([master], [], [], min(ahead_us / speed * 1e-6, 0.002))
+                    self._rx_event.wait(min(ahead_us / speed * 1e-6, 0.002))
                     continue
             with self.lock:
                 for _ in range(BATCH_TICKS):
