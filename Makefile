@@ -29,11 +29,16 @@ include firmware/firmware.mk
 include tests/hil/hil.mk
 
 # Test files on PYTEST_WORKERS processes (pytest-xdist, one file per worker so module fixtures run once); many
-# tests wait on emulated or simulated devices rather than compute, so more workers than cores pay. The DEM files
-# (LIGGGHTS runs, the longest) are handed out first. The 30 slowest tests are listed at the end.
+# tests wait on emulated or simulated devices rather than compute, so more workers than cores pay. Files are
+# handed out in the order tests/conftest.py gives: the three long DEM files first, then largest first. The 30
+# slowest tests are listed at the end. The test that keeps every core busy on purpose (HIL timing under load)
+# runs alone afterwards: beside the others it would starve their wall-clock timeouts too.
 PYTEST_WORKERS ?= 4
+UNDER_LOAD = tests/hil/test_under_load.py
 pytest: setup
-	$(VENV)/bin/pytest -q -n $(PYTEST_WORKERS) --dist loadfile --durations=30 tests/dem tests
+	$(VENV)/bin/pytest -q -n $(PYTEST_WORKERS) --dist loadfile --no-loadscope-reorder --durations=30 \
+		--ignore=$(UNDER_LOAD) tests
+	$(VENV)/bin/pytest -q $(UNDER_LOAD)
 
 test: setup check-generated lint $(TEST_TARGETS) pytest
 

@@ -94,12 +94,13 @@ class LinkTiming:
 
 
 # While bytes stream in (the last came less than READ_STREAMING_GAP_S ago), the reader waits READ_COALESCE_S after a
-# short read for more (a full 1 Mbaud line brings 200 B in that time; a USB serial adapter delivers in 1 ms packets
-# anyway) and takes them in one read: a streaming line costs a few hundred reads a second instead of one per handful
-# of bytes. While a command waits for its reply, and after a quiet line, bytes are taken as they come.
-READ_COALESCE_S = 0.002
+# short read for more (a full 1 Mbaud line brings 500 B in that time; a USB serial adapter delivers in 1 ms packets
+# anyway) and takes them in one read: a streaming line costs some two hundred reads a second instead of one per
+# handful of bytes. While a command waits for its reply (a command sent ends the wait at once), and after a quiet
+# line, bytes are taken as they come.
+READ_COALESCE_S = 0.005
 READ_STREAMING_GAP_S = 0.01
-READ_BATCH_BYTES = 256  # a read of at least this much was a backlog: read again at once
+READ_BATCH_BYTES = 1024  # a read of at least this much was a backlog: read again at once
 
 DEFAULT_TIMING = LinkTiming.for_watchdog(contract.DEFAULT_CONFIG.heartbeat_timeout_ms / 1000.0)
 
@@ -141,6 +142,7 @@ class Link:
         self._dropped_base = 0
         self.first_sample_counter: int | None = None
         self._closed = threading.Event()
+        self._command_sent = threading.Event()  # wakes the reader out of its coalescing wait
         self._error: BaseException | None = None
         self._write_lock = threading.Lock()
         self._reader = threading.Thread(target=self._read_loop, name="jamrig-link-reader", daemon=True)
@@ -175,6 +177,7 @@ class Link:
             wire = encode_frame(message, seq)
             with self._reply_cond:
                 self._pending, self._reply = (seq, message.ID), None
+            self._command_sent.set()
             self.stats.add(commands=1)
             try:
                 first_s = time.monotonic()
@@ -276,7 +279,8 @@ class Link:
                 streaming = time.monotonic() - self.last_rx_host_t_s < READ_STREAMING_GAP_S
                 waiting = self._pending is not None  # a command waits for its reply: take bytes as they come
                 if chunk and streaming and not waiting and len(chunk) < READ_BATCH_BYTES:  # let the stream fill in
-                    time.sleep(READ_COALESCE_S)
+                    self._command_sent.wait(READ_COALESCE_S)
+                    self._command_sent.clear()
                     more = getattr(self.port, "in_waiting", 0)
                     if more:
                         chunk += self.port.read(more)
