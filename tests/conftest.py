@@ -15,6 +15,7 @@ from __future__ import annotations
 import os
 import shutil
 import tempfile
+from collections import Counter
 from pathlib import Path
 
 import pytest
@@ -42,9 +43,7 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     def file_of(item: pytest.Item) -> str:
         return item.nodeid.split("::", 1)[0]
 
-    counts: dict[str, int] = {}
-    for item in items:
-        counts[file_of(item)] = counts.get(file_of(item), 0) + 1
+    counts = Counter(file_of(item) for item in items)
 
     def key(item: pytest.Item) -> tuple[int, int, str]:
         f = file_of(item)

@@ -418,7 +418,8 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
     rivals = [(s2, m2) for s2, m2 in ranked[1:] if s2 - best_score < BIC_AMBIGUOUS
               and not (set(m2.families) <= set(best.families) or set(best.families) <= set(m2.families))]
     if ok and rivals:
-        common = _common_effect(best, [m for _, m in rivals], ranked, base)
+        rival_models = [m for _, m in rivals]
+        common = _common_effect(best, rival_models, ranked, base)
         if common is None:
             ok = False
             s2, m2 = rivals[0]
@@ -427,7 +428,7 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
         else:
             s1, single = common
             (name,) = single.families
-            seconds = sorted({f for m in (best, *(m for _, m in rivals)) for f in m.families} - {name})
+            seconds = sorted({f for m in (best, *rival_models) for f in m.families} - {name})
             choice.caveats.append(
                 f"a second effect beside {name} is needed (score {s1 - best_score:.1f} better with one) but the "
                 f"data cannot tell {' from '.join(seconds)}: {name} is named alone and the rest is left to the "
