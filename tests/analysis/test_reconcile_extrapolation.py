@@ -1,0 +1,57 @@
+"""Held-out prediction beyond the vacuums a refit was trained on: what the training cycles determine is kept,
+what they leave open extrapolates like the GP discrepancy fitted on the same cycles."""
+
+import numpy as np
+import pytest
+
+from jamrig.bench.reconcile_accuracy import independent_case
+from jamrig_analysis.reconcile.align import align
+from jamrig_analysis.reconcile.diagnose import diagnose
+from jamrig_analysis.reconcile.fit import EXTRAPOLATION_DCHI2, fit_model, predict, refit
+from jamrig_analysis.reconcile.gp import smooth_discrepancy
+from jamrig_analysis.reconcile.locate import locate
+
+
+@pytest.fixture(scope="module")
+def threshold_with_overshoot():
+    # the independent generator's trial 51: a jamming threshold at 50 kPa and a vacuum overshoot while jamming;
+    # below 50 kPa the overshoot's gain shows only through the threshold's transition, one setpoint wide
+    case = independent_case(51, 7)
+    al = align(case.sim, case.real)
+    dg = diagnose(al, locate(al))
+    assert dg.model is not None and {"jamming_threshold", "vacuum_overshoot"} <= set(dg.model.families)
+    y = al.cycles["peak_force_n"].to_numpy(dtype=np.float64)
+    return dg, y
+
+
+def _rmse(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.sqrt(np.mean((a - b) ** 2)))
+
+
+def test_an_extrapolation_the_training_cycles_leave_open_follows_the_gp_not_a_parameter_at_its_bound(
+        threshold_with_overshoot) -> None:
+    dg, y = threshold_with_overshoot
+    ctx, m = dg.ctx, dg.model
+    sp = ctx.pressure_kpa
+    train = sp <= 50.0
+    ahead = ctx.subset(~train)
+    sim = predict((), np.zeros(0), ctx)
+    gp = sim[~train] + smooth_discrepancy(sp[train], (y - sim)[train])(sp[~train])
+    free = fit_model(m.terms, ctx.subset(train), y[train], dg.sigma[train], starts=[m.theta])
+    held = refit(m, ctx, y, dg.sigma, train)
+    # the best fit of the training cycles alone runs the gain to its bound and overshoots the grip above 50 kPa
+    assert _rmse(predict(m.terms, free.theta, ahead), y[~train]) > 1.5 * _rmse(gp, y[~train])
+    # the refit fits the training cycles as well within the tolerance and extrapolates no worse than the GP
+    chi2 = float(np.sum(((predict(m.terms, held, ctx.subset(train)) - y[train]) / dg.sigma[train]) ** 2))
+    scale = max(free.chi2 / max(train.sum() - free.df, 1.0), 1.0)
+    assert chi2 <= free.chi2 + EXTRAPOLATION_DCHI2 * scale + 1e-6
+    assert _rmse(predict(m.terms, held, ahead), y[~train]) <= 1.1 * _rmse(gp, y[~train])
+
+
+def test_a_setpoint_held_out_inside_the_training_range_is_the_plain_refit(threshold_with_overshoot) -> None:
+    dg, y = threshold_with_overshoot
+    ctx, m = dg.ctx, dg.model
+    grip = np.unique(ctx.pressure_kpa[ctx.gripping])
+    inside = ctx.pressure_kpa != grip[len(grip) // 2]
+    free = fit_model(m.terms, ctx.subset(inside), y[inside], dg.sigma[inside], starts=[m.theta])
+    np.testing.assert_array_equal(refit(m, ctx, y, dg.sigma, inside), free.theta)
