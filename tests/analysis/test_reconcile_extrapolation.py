@@ -1,13 +1,15 @@
-"""Held-out prediction beyond the vacuums a refit was trained on: what the training cycles determine is kept,
-what they leave open extrapolates like the GP discrepancy fitted on the same cycles."""
+"""Held-out prediction from a refit on other cycles: what the training cycles determine is kept, what they leave
+open is predicted like the GP discrepancy fitted on the same cycles."""
 
 import numpy as np
 import pytest
+from campaigns import SPS, linear_law, peaks, plan, summary_frame
 
 from jamrig.bench.reconcile_accuracy import independent_case
+from jamrig_analysis.io import from_frames
 from jamrig_analysis.reconcile.align import align
 from jamrig_analysis.reconcile.diagnose import diagnose
-from jamrig_analysis.reconcile.fit import EXTRAPOLATION_DCHI2, fit_model, predict, refit
+from jamrig_analysis.reconcile.fit import HELD_OUT_DCHI2, fit_model, predict, refit
 from jamrig_analysis.reconcile.gp import smooth_discrepancy
 from jamrig_analysis.reconcile.locate import locate
 
@@ -44,14 +46,33 @@ def test_an_extrapolation_the_training_cycles_leave_open_follows_the_gp_not_a_pa
     # the refit fits the training cycles as well within the tolerance and extrapolates no worse than the GP
     chi2 = float(np.sum(((predict(m.terms, held, ctx.subset(train)) - y[train]) / dg.sigma[train]) ** 2))
     scale = max(free.chi2 / max(train.sum() - free.df, 1.0), 1.0)
-    assert chi2 <= free.chi2 + EXTRAPOLATION_DCHI2 * scale + 1e-6
+    assert chi2 <= free.chi2 + HELD_OUT_DCHI2 * scale + 1e-6
     assert _rmse(predict(m.terms, held, ahead), y[~train]) <= 1.1 * _rmse(gp, y[~train])
 
 
-def test_a_setpoint_held_out_inside_the_training_range_is_the_plain_refit(threshold_with_overshoot) -> None:
-    dg, y = threshold_with_overshoot
+def test_a_prediction_the_training_cycles_determine_is_kept() -> None:
+    # a seal whose sealed area grows from 15 to 35 kPa up to 300 mm², on a grip that rises linearly: fitted up to
+    # 40 kPa, the seal's law carries on above; a GP discrepancy bends back towards the simulation
+    def seal(c, g):
+        p = c["setpoint_kpa"].to_numpy()
+        return g + 1e-3 * p * 300 * np.clip((p - 15) / 20, 0, 1)
+
+    rng = np.random.default_rng(11)
+    sim_cycles = peaks(plan(SPS, 5, rng, "as_written"), linear_law, rng, scatter_rel=0.08)
+    real_cycles = peaks(plan(SPS, 9, rng), linear_law, rng, modify=seal)
+    al = align(from_frames("sim", summary=summary_frame(sim_cycles)),
+               from_frames("real", summary=summary_frame(real_cycles)))
+    dg = diagnose(al, locate(al))
+    assert dg.model is not None and dg.model.families == ("seal_suction",)
     ctx, m = dg.ctx, dg.model
-    grip = np.unique(ctx.pressure_kpa[ctx.gripping])
-    inside = ctx.pressure_kpa != grip[len(grip) // 2]
-    free = fit_model(m.terms, ctx.subset(inside), y[inside], dg.sigma[inside], starts=[m.theta])
-    np.testing.assert_array_equal(refit(m, ctx, y, dg.sigma, inside), free.theta)
+    y = al.cycles["peak_force_n"].to_numpy(dtype=np.float64)
+    sp = ctx.pressure_kpa
+    train = sp <= 40.0
+    ahead = ctx.subset(~train)
+    sim = predict((), np.zeros(0), ctx)
+    gp = sim[~train] + smooth_discrepancy(sp[train], (y - sim)[train])(sp[~train])
+    free = fit_model(m.terms, ctx.subset(train), y[train], dg.sigma[train], starts=[m.theta])
+    plain = _rmse(predict(m.terms, free.theta, ahead), y[~train])
+    held = _rmse(predict(m.terms, refit(m, ctx, y, dg.sigma, train), ahead), y[~train])
+    assert plain < 0.5 * _rmse(gp, y[~train])
+    assert held <= 1.1 * plain

@@ -20,9 +20,9 @@ from jamrig_analysis.reconcile.gp import smooth_discrepancy
 from jamrig_analysis.reconcile.terms import Term
 
 MAX_STARTS = 12
-# refit's extrapolation: fits this much worse than the best (chi-square, in the fit's scale) count as equally good
-EXTRAPOLATION_DCHI2 = 1.0
-ANCHOR_WEIGHTS = (0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0)  # weights tried on the distance to the GP beyond the data
+# refit: fits this much worse than the best (chi-square, in the fit's scale) count as equally good
+HELD_OUT_DCHI2 = 1.0
+ANCHOR_WEIGHTS = (0.01, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0)  # weights tried on the distance to the GP's prediction
 
 
 def predict(terms: tuple[Term, ...], theta: np.ndarray, ctx: ModelContext) -> np.ndarray:
@@ -210,43 +210,34 @@ def _rmse(pred: np.ndarray, y: np.ndarray) -> float:
     return float(np.sqrt(np.mean((pred - y) ** 2)))
 
 
-def _beyond(ctx: ModelContext, mask: np.ndarray) -> np.ndarray:
-    """Gripping cycles outside the masked cycles at vacuums beyond the range of the masked ones."""
-    grip = ctx.gripping
-    trained = ctx.pressure_kpa[mask & grip]
-    if trained.size == 0:
-        return np.zeros(ctx.n, dtype=bool)
-    p = ctx.pressure_kpa
-    return ~mask & grip & ((p > trained.max()) | (p < trained.min()))
-
-
 def refit(fit: ModelFit, ctx: ModelContext, y: np.ndarray, sigma: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """Parameters refitted on the masked cycles only, started from the full fit.
 
-    Where other cycles lie at vacuums beyond the masked ones' range, their prediction is an extrapolation that
-    the masked cycles may leave undetermined (a gain seen only through a transition, an onset whose plateau is
-    not reached): of the fits within EXTRAPOLATION_DCHI2 (in the fit's own chi-square scale) of the best, the
-    one whose extrapolation is closest to the GP discrepancy's fitted on the same cycles (gp.py) is taken, the
-    weight on that distance raised step by step while the fit stays within the limit. The physics keeps what the
-    data determine; where they do not, it extrapolates as the smooth discrepancy does, not as an unconstrained
-    parameter happens to fall.
+    The masked cycles may leave open the prediction at vacuums they do not have (a transition seen at one
+    setpoint, a gain seen only through a threshold's transition, an onset whose plateau is not reached): of the
+    fits within HELD_OUT_DCHI2 (in the fit's own chi-square scale) of the best, the one whose prediction of the
+    gripping cycles there is closest to that of the GP discrepancy fitted on the same cycles (gp.py) is taken,
+    the weight on that distance raised step by step while the fit stays within the limit. The physics keeps
+    what the data determine; where they do not, it predicts as the smooth discrepancy does, not as an
+    unconstrained parameter happens to fall.
     """
     if fit.theta.size == 0 or mask.sum() <= 1:
         return fit.theta
     terms = fit.terms
     train = ctx.subset(mask)
     sub = fit_model(terms, train, y[mask], sigma[mask], starts=[fit.theta])
-    beyond = _beyond(ctx, mask)
-    if not beyond.any():
+    p = ctx.pressure_kpa
+    held = ~mask & ctx.gripping & ~np.isin(p, p[mask])  # at vacuums no training cycle has
+    if not held.any() or not (mask & ctx.gripping).any():
         return sub.theta
-    ahead = ctx.subset(beyond)
-    target = _gp_extrapolation(ctx, y, mask, beyond)
-    y_tr, s_tr, s_ahead = y[mask], sigma[mask], sigma[beyond]
-    limit = sub.chi2 + EXTRAPOLATION_DCHI2 * max(sub.chi2 / max(y_tr.size - sub.df, 1.0), 1.0)
+    ahead = ctx.subset(held)
+    target = _gp_prediction(ctx, y, mask, held)
+    y_tr, s_tr, s_ahead = y[mask], sigma[mask], sigma[held]
+    limit = sub.chi2 + HELD_OUT_DCHI2 * max(sub.chi2 / max(y_tr.size - sub.df, 1.0), 1.0)
     lo, hi = _bounds(terms)
     best = sub.theta
     for weight in ANCHOR_WEIGHTS:
-        w = np.sqrt(weight / beyond.sum())
+        w = np.sqrt(weight / held.sum())
 
         def resid(th: np.ndarray, w: float = w) -> np.ndarray:
             return np.concatenate([(predict(terms, th, train) - y_tr) / s_tr, _penalty(terms, th),
@@ -260,15 +251,15 @@ def refit(fit: ModelFit, ctx: ModelContext, y: np.ndarray, sigma: np.ndarray, ma
     return best
 
 
-def _gp_extrapolation(ctx: ModelContext, y: np.ndarray, mask: np.ndarray, beyond: np.ndarray) -> np.ndarray:
-    """The simulation plus the GP discrepancy fitted on the masked cycles, at the cycles beyond them (cached on
-    the context: every model's cross-validation holds out the same cycles)."""
+def _gp_prediction(ctx: ModelContext, y: np.ndarray, mask: np.ndarray, held: np.ndarray) -> np.ndarray:
+    """The simulation plus the GP discrepancy fitted on the masked cycles, at the held cycles (cached on the
+    context: every model's cross-validation holds out the same cycles)."""
     key = (mask.tobytes(), y.tobytes())
     hit = ctx._extrapolations.get(key)
     if hit is None:
         sim = predict((), np.zeros(0), ctx)
         gp = smooth_discrepancy(ctx.pressure_kpa[mask], (y - sim)[mask])
-        hit = sim[beyond] + gp(ctx.pressure_kpa[beyond])
+        hit = sim[held] + gp(ctx.pressure_kpa[held])
         ctx._extrapolations[key] = hit
     return hit
 

@@ -103,9 +103,10 @@ def _held_out(dg: Any, al: Any, train: np.ndarray) -> tuple[np.ndarray, np.ndarr
     """(reconcile's corrected model, the GP reference) on the cycles not in train, both fitted on train only.
 
     The reference is Kennedy-O'Hagan's: the simulation plus a GP discrepancy over vacuum (scikit-learn, constant x
-    RBF + white noise). Reconcile's predictor uses the named physics as its mean: the effects refitted on train,
-    plus the same GP of their residuals (it stays ~0 where the physics leaves nothing); without named effects it is
-    the simulation plus its labelled non-parametric discrepancy, i.e. the reference itself.
+    RBF + white noise). Reconcile's predictor uses the named physics as its mean: the effects refitted on train
+    (fit.refit: what train leaves open is predicted as that GP predicts it), plus the same GP of their residuals
+    (it stays ~0 where the physics leaves nothing); without named effects it is the simulation plus its labelled
+    non-parametric discrepancy, i.e. the reference itself.
     """
     from jamrig_analysis.reconcile.fit import predict, refit
     from jamrig_analysis.reconcile.gp import smooth_discrepancy
