@@ -32,13 +32,15 @@ include tests/hil/hil.mk
 # tests wait on emulated or simulated devices rather than compute, so more workers than cores pay. Files are
 # handed out in the order tests/conftest.py gives: the three long DEM files first, then largest first. The 30
 # slowest tests are listed at the end. The test that keeps every core busy on purpose (HIL timing under load)
-# runs alone afterwards: beside the others it would starve their wall-clock timeouts too.
+# runs alone afterwards: beside the others it would starve their wall-clock timeouts too. One BLAS thread per
+# process: the workers already fill the cores, and OpenBLAS threads spinning beside them only cost CPU.
 PYTEST_WORKERS ?= 4
 UNDER_LOAD = tests/hil/test_under_load.py
+ONE_BLAS_THREAD = OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 pytest: setup
-	$(VENV)/bin/pytest -q -n $(PYTEST_WORKERS) --dist loadfile --no-loadscope-reorder --durations=30 \
-		--ignore=$(UNDER_LOAD) tests
-	$(VENV)/bin/pytest -q $(UNDER_LOAD)
+	$(ONE_BLAS_THREAD) $(VENV)/bin/pytest -q -n $(PYTEST_WORKERS) --dist loadfile --no-loadscope-reorder \
+		--durations=30 --ignore=$(UNDER_LOAD) tests
+	$(ONE_BLAS_THREAD) $(VENV)/bin/pytest -q $(UNDER_LOAD)
 
 test: setup check-generated lint $(TEST_TARGETS) pytest
 
