@@ -30,24 +30,34 @@ def _rmse(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sqrt(np.mean((a - b) ** 2)))
 
 
-def test_an_extrapolation_the_training_cycles_leave_open_follows_the_gp_not_a_parameter_at_its_bound(
-        threshold_with_overshoot) -> None:
-    dg, y = threshold_with_overshoot
+def _fitted_up_to(dg, y: np.ndarray, top_kpa: float):
+    """Trained on the cycles up to top_kpa: (held-out errors of the plain refit, of refit, of the GP discrepancy),
+    the plain refit and refit's parameters."""
     ctx, m = dg.ctx, dg.model
     sp = ctx.pressure_kpa
-    train = sp <= 50.0
+    train = sp <= top_kpa
     ahead = ctx.subset(~train)
     sim = predict((), np.zeros(0), ctx)
     gp = sim[~train] + smooth_discrepancy(sp[train], (y - sim)[train])(sp[~train])
     free = fit_model(m.terms, ctx.subset(train), y[train], dg.sigma[train], starts=[m.theta])
     held = refit(m, ctx, y, dg.sigma, train)
+    errors = [_rmse(predict(m.terms, th, ahead), y[~train]) for th in (free.theta, held)]
+    return (*errors, _rmse(gp, y[~train])), free, held
+
+
+def test_an_extrapolation_the_training_cycles_leave_open_follows_the_gp_not_a_parameter_at_its_bound(
+        threshold_with_overshoot) -> None:
+    dg, y = threshold_with_overshoot
+    (plain, ours, gp), free, held = _fitted_up_to(dg, y, 50.0)
     # the best fit of the training cycles alone runs the gain to its bound and overshoots the grip above 50 kPa
-    assert _rmse(predict(m.terms, free.theta, ahead), y[~train]) > 1.5 * _rmse(gp, y[~train])
+    assert plain > 1.5 * gp
     # the refit fits the training cycles as well within the tolerance and extrapolates no worse than the GP
-    chi2 = float(np.sum(((predict(m.terms, held, ctx.subset(train)) - y[train]) / dg.sigma[train]) ** 2))
+    train = dg.ctx.pressure_kpa <= 50.0
+    fitted = predict(dg.model.terms, held, dg.ctx.subset(train))
+    chi2 = float(np.sum(((fitted - y[train]) / dg.sigma[train]) ** 2))
     scale = max(free.chi2 / max(train.sum() - free.df, 1.0), 1.0)
     assert chi2 <= free.chi2 + HELD_OUT_DCHI2 * scale + 1e-6
-    assert _rmse(predict(m.terms, held, ahead), y[~train]) <= 1.1 * _rmse(gp, y[~train])
+    assert ours <= 1.1 * gp
 
 
 def test_a_prediction_the_training_cycles_determine_is_kept() -> None:
@@ -64,15 +74,6 @@ def test_a_prediction_the_training_cycles_determine_is_kept() -> None:
                from_frames("real", summary=summary_frame(real_cycles)))
     dg = diagnose(al, locate(al))
     assert dg.model is not None and dg.model.families == ("seal_suction",)
-    ctx, m = dg.ctx, dg.model
-    y = al.cycles["peak_force_n"].to_numpy(dtype=np.float64)
-    sp = ctx.pressure_kpa
-    train = sp <= 40.0
-    ahead = ctx.subset(~train)
-    sim = predict((), np.zeros(0), ctx)
-    gp = sim[~train] + smooth_discrepancy(sp[train], (y - sim)[train])(sp[~train])
-    free = fit_model(m.terms, ctx.subset(train), y[train], dg.sigma[train], starts=[m.theta])
-    plain = _rmse(predict(m.terms, free.theta, ahead), y[~train])
-    held = _rmse(predict(m.terms, refit(m, ctx, y, dg.sigma, train), ahead), y[~train])
-    assert plain < 0.5 * _rmse(gp, y[~train])
-    assert held <= 1.1 * plain
+    (plain, ours, gp), _, _ = _fitted_up_to(dg, al.cycles["peak_force_n"].to_numpy(dtype=np.float64), 40.0)
+    assert plain < 0.5 * gp
+    assert ours <= 1.1 * plain
