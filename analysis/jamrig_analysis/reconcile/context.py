@@ -54,7 +54,7 @@ class ModelContext:
     memory_lag: np.ndarray | None = None
     memory_vacuum_kpa: np.ndarray | None = None
     _weights: dict[int, np.ndarray] = field(default_factory=dict, repr=False)
-    _extrapolations: dict[tuple[bytes, bytes], np.ndarray] = field(default_factory=dict, repr=False)
+    _held_out_gp: dict[tuple[bytes, bytes], np.ndarray] = field(default_factory=dict, repr=False)
 
     @property
     def n(self) -> int:
@@ -87,7 +87,7 @@ class ModelContext:
             measured={k: v[mask] for k, v in self.measured.items()},
             memory_lag=lag,
             _weights={},
-            _extrapolations={},
+            _held_out_gp={},
         )
 
 

@@ -255,12 +255,12 @@ def _gp_prediction(ctx: ModelContext, y: np.ndarray, mask: np.ndarray, held: np.
     """The simulation plus the GP discrepancy fitted on the masked cycles, at the held cycles (cached on the
     context: every model's cross-validation holds out the same cycles)."""
     key = (mask.tobytes(), y.tobytes())
-    hit = ctx._extrapolations.get(key)
+    hit = ctx._held_out_gp.get(key)
     if hit is None:
         sim = predict((), np.zeros(0), ctx)
         gp = smooth_discrepancy(ctx.pressure_kpa[mask], (y - sim)[mask])
         hit = sim[held] + gp(ctx.pressure_kpa[held])
-        ctx._extrapolations[key] = hit
+        ctx._held_out_gp[key] = hit
     return hit
 
 
