@@ -3,7 +3,9 @@
 Clocks: the control loop and the plant run on a virtual clock in 1 ms ticks. With realtime=False the
 virtual clock runs as fast as the CPU allows while a cycle, a move or a vacuum target is active
 (capped at max_speed_factor when given) and at idle_speed_factor x real time when the device is idle,
-so that an idle device does not burn a core. With realtime=True it follows the wall clock.
+so that an idle device does not burn a core: a tick costs about 10 us of Python, and the host's own work
+between cycles (writing the recording, starting the next one) shares the interpreter with it.
+With realtime=True it follows the wall clock.
 The heartbeat watchdog always measures the host's silence on the wall clock, because the host lives
 there: a host that sends a HEARTBEAT every 0.5 s wall time stays connected however fast the device runs.
 Back-pressure: when the host does not read the pty, the virtual clock waits (bytes are never lost
@@ -38,7 +40,7 @@ class SimDevice:
     """A simulated rig that speaks the real protocol on a pty: `start()` returns the port path."""
 
     def __init__(self, rig: RigParams, effects: Effects | None = None, seed: int = 0, realtime: bool = False,
-                 baud: int = 115200, *, max_speed_factor: float | None = None, idle_speed_factor: float = 50.0):
+                 baud: int = 115200, *, max_speed_factor: float | None = None, idle_speed_factor: float = 10.0):
         self.rig = rig
         self.effects = effects if effects is not None else Effects()
         self.seed = seed
