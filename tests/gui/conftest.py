@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -17,8 +18,9 @@ SCREENSHOTS = ROOT / "build" / "screenshots"
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:
-    """After pytest-xvfb's configure step: without an X display, Qt's offscreen platform."""
-    if not os.environ.get("DISPLAY"):
+    """Without an X display and without Xvfb, Qt's offscreen platform. Where Xvfb exists pytest-xvfb provides the
+    display, in an xdist worker possibly only after this hook has run."""
+    if not os.environ.get("DISPLAY") and not shutil.which("Xvfb"):
         os.environ.setdefault("QT_QPA_PLATFORM", "offscreen")
 
 
