@@ -124,6 +124,50 @@ def _brush(phase: int, alpha: int = 45) -> QtGui.QBrush:
     return pg.mkBrush(r, g, b, alpha)
 
 
+class PhaseBands(pg.GraphicsObject):
+    """The phase shading of one plot: a band per segment over the view's full height, all drawn by this one item
+    (a region item per segment and plot costs each redraw its own bounds and edge lines)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.segments: list[Segment] = []
+        self._brushes: dict[int, QtGui.QBrush] = {}
+        self._rect = QtCore.QRectF()
+        self.setZValue(-10)
+
+    def set_segments(self, segments: list[Segment]) -> None:
+        self.segments = [Segment(s.phase, s.t0, s.t1) for s in segments]
+        self._fit()
+
+    def viewRangeChanged(self) -> None:  # pyqtgraph calls it when the view's range changes
+        self._fit()
+
+    def _fit(self) -> None:
+        vb = self.getViewBox()
+        rect = QtCore.QRectF()
+        if self.segments and vb is not None:
+            (_, _), (y0, y1) = vb.viewRange()
+            t0 = min(s.t0 for s in self.segments)
+            t1 = max(s.t1 for s in self.segments)
+            rect = QtCore.QRectF(t0, y0, t1 - t0, y1 - y0)
+        self.prepareGeometryChange()
+        self._rect = rect
+        self.update()
+
+    def boundingRect(self) -> QtCore.QRectF:
+        return self._rect
+
+    def paint(self, painter: QtGui.QPainter, *args: object) -> None:
+        painter.setPen(QtCore.Qt.PenStyle.NoPen)
+        top, height = self._rect.top(), self._rect.height()
+        for seg in self.segments:
+            brush = self._brushes.get(seg.phase)
+            if brush is None:
+                brush = self._brushes[seg.phase] = _brush(seg.phase)
+            painter.setBrush(brush)
+            painter.drawRect(QtCore.QRectF(seg.t0, top, seg.t1 - seg.t0, height))
+
+
 def phase_legend_html() -> str:
     """A one-line legend: a coloured square and the name of each phase."""
     parts = []
@@ -165,7 +209,11 @@ class TimePlots(pg.GraphicsLayoutWidget):
             self.curves.append(curve)
         self.plots[-1].setLabel("bottom", "time (s)")
         self.plots[-1].invertY(True)  # position = travel down from home: down is down
-        self._regions: list[list[pg.LinearRegionItem]] = []
+        self._bands: list[PhaseBands] = []
+        for p in self.plots:
+            bands = PhaseBands()
+            p.addItem(bands, ignoreBounds=True)
+            self._bands.append(bands)
 
     def set_traces(self, columns: dict[str, np.ndarray], segments: list[Segment],
                    x_range: tuple[float, float] | None = None) -> None:
@@ -179,27 +227,12 @@ class TimePlots(pg.GraphicsLayoutWidget):
             self.plots[0].setXRange(float(t[0]), float(t[-1]), padding=0.01)
 
     def _set_segments(self, segments: list[Segment]) -> None:
-        while len(self._regions) > len(segments):
-            for p, item in zip(self.plots, self._regions.pop(), strict=True):
-                p.removeItem(item)
-        for i, seg in enumerate(segments):
-            if i == len(self._regions):
-                items = []
-                for p in self.plots:
-                    item = pg.LinearRegionItem(movable=False, pen=pg.mkPen(None))
-                    item.setZValue(-10)
-                    p.addItem(item, ignoreBounds=True)
-                    items.append(item)
-                self._regions.append(items)
-            for item in self._regions[i]:
-                if getattr(item, "_phase", None) != seg.phase:
-                    item.setBrush(_brush(seg.phase))
-                    item._phase = seg.phase  # type: ignore[attr-defined]
-                item.setRegion((seg.t0, seg.t1))
+        for bands in self._bands:
+            bands.set_segments(segments)
 
     @property
     def shaded_phases(self) -> list[int]:
-        return [int(getattr(items[0], "_phase", 0)) for items in self._regions]
+        return [s.phase for s in self._bands[0].segments]
 
 
 class LiveTimePlots(TimePlots):
