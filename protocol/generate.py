@@ -57,10 +57,20 @@ def flat_fields(s: sch.Schema, fields: list[sch.Field], prefix: str = "") -> lis
     return out
 
 
-def max_wire(s: sch.Schema) -> tuple[int, int]:
-    frame = s.header_bytes + s.max_payload + 2
+def max_wire(s: sch.Schema, payload: int | None = None) -> tuple[int, int]:
+    """(decoded, wire) size of the largest frame carrying `payload` bytes (default: the schema's max_payload)."""
+    frame = s.header_bytes + (s.max_payload if payload is None else payload) + 2
     wire = frame + (frame + 253) // 254 + 1  # COBS overhead + delimiter
     return frame, wire
+
+
+def largest_payload(s: sch.Schema, m: sch.Message) -> int:
+    """A message's largest payload: its fixed fields plus the longest tail it allows."""
+    tail = m.fields[-1] if m.fields and m.fields[-1].is_tail else None
+    fixed = s.fixed_size([f for f in m.fields if not f.is_tail])
+    if tail is None:
+        return fixed
+    return fixed + tail.max * (s.fixed_size(s.structs[tail.array].fields) if tail.array else 1)
 
 
 # ------------------------------------------------------------------------------ Python
@@ -119,6 +129,11 @@ def py_units(fields: list[sch.Field]) -> str:
     return "{" + ", ".join(items) + "}"
 
 
+def command_wire(s: sch.Schema) -> int:
+    """The longest host-to-device frame on the wire (delimiter included): all a device's receiver holds."""
+    return max_wire(s, max(largest_payload(s, m) for m in s.commands))[1]
+
+
 def gen_python(s: sch.Schema) -> str:
     frame, wire = max_wire(s)
     o: list[str] = [f'"""{BANNER}', "", "Message dataclasses, enums and constants of the jamrig wire protocol."]
@@ -133,6 +148,7 @@ def gen_python(s: sch.Schema) -> str:
         f"MAX_PAYLOAD = {s.max_payload}",
         f"MAX_FRAME = {frame}  # decoded: header + payload + CRC",
         f"MAX_WIRE = {wire}  # COBS-encoded frame plus its 0x00 delimiter",
+        f"MAX_COMMAND_WIRE = {command_wire(s)}  # the longest host-to-device frame, as MAX_WIRE: a device's receiver",
         "",
         "DECODE_ERRORS: dict[str, str] = {",
     ]
@@ -336,6 +352,7 @@ def gen_cpp(s: sch.Schema) -> str:
         f"constexpr size_t kMaxPayload = {s.max_payload};",
         f"constexpr size_t kMaxFrame = {frame};  // decoded: header + payload + CRC",
         f"constexpr size_t kMaxWire = {wire};  // COBS-encoded frame plus its 0x00 delimiter",
+        f"constexpr size_t kMaxCommandWire = {command_wire(s)};  // the longest host-to-device frame, as kMaxWire",
         "",
         "enum class DecodeError : uint8_t {",
         "  ok = 0,",
@@ -400,11 +417,8 @@ def gen_cpp(s: sch.Schema) -> str:
         tail = m.fields[-1] if m.fields and m.fields[-1].is_tail else None
         fsize = s.fixed_size(fixed)
         o += [f"// {m.doc}", f"struct {cls} {{", f"  static constexpr uint8_t kId = 0x{m.id:02X};"]
-        tail_max = 0
-        if tail is not None:
-            tail_max = tail.max * (s.fixed_size(s.structs[tail.array].fields) if tail.array else 1)
         o += [f"  static constexpr size_t kFixedSize = {fsize};"]
-        o += [f"  static constexpr size_t kMaxSize = {fsize + tail_max};  // largest payload"]
+        o += [f"  static constexpr size_t kMaxSize = {largest_payload(s, m)};  // largest payload"]
         o += cpp_struct_members(s, m.fields)
         o += ["};", ""]
         unused = "" if m.fields else "  (void)v; (void)p;\n"

@@ -611,7 +611,8 @@ TEST(Link, EveryHostToDeviceIdOfTheSchemaIsACommand) {
   Rig r;
   for (int id = 0; id < 0x80; ++id) {
     if (proto::message_name(uint8_t(id)) == nullptr) continue;
-    std::vector<uint8_t> f = raw_frame(uint8_t(id), uint8_t(id), 119);  // no command has 119 bytes
+    std::vector<uint8_t> f = raw_frame(uint8_t(id), uint8_t(id), 36);  // no command has 36 bytes
+    ASSERT_LE(f.size(), proto::kMaxCommandWire);
     size_t from = r.frames.size();
     r.send_raw(f.data(), f.size());
     r.run_ms(20);
@@ -622,6 +623,26 @@ TEST(Link, EveryHostToDeviceIdOfTheSchemaIsACommand) {
     }
     EXPECT_EQ(nak_of(r.replies(from)[0]).error, uint8_t(NakCode::bad_length)) << id;
   }
+}
+
+TEST(Link, AFrameLongerThanAnyCommandIsDroppedAsOversized) {
+  // The device's receiver holds the longest command (kMaxCommandWire): a longer frame, well formed or not,
+  // gets no reply and counts in frames_bad; the receiver takes the next command as usual.
+  Rig r;
+  std::vector<uint8_t> f = raw_frame(proto::msg_id::HOME, 7, 38);
+  ASSERT_EQ(f.size(), proto::kMaxCommandWire + 1);
+  auto bad = r.dev.frames_bad();
+  size_t from = r.frames.size();
+  r.send_raw(f.data(), f.size());
+  r.run_ms(20);
+  EXPECT_TRUE(r.replies(from).empty());
+  EXPECT_EQ(r.dev.frames_bad(), bad + 1);
+  std::vector<uint8_t> ok = raw_frame(proto::msg_id::GET_CONFIG, 8, 0);
+  from = r.frames.size();
+  r.send_raw(ok.data(), ok.size());
+  r.run_ms(20);
+  ASSERT_EQ(r.replies(from).size(), 1u);
+  EXPECT_EQ(r.replies(from)[0].id, proto::msg_id::CONFIG);
 }
 
 TEST(Link, EncodeMatchesTheCodecsFrames) {

@@ -410,7 +410,9 @@ def test_malformed_frames(connect) -> None:
         bytes([0x41]) * 200 + b"\x00",  # oversized
         raw_frame(m.Heartbeat.ID, 201, b"", version=2),  # wrong_version
         raw_frame(0x7E, 202, b""),  # unknown_message
+        raw_frame(m.Home.ID, 203, bytes(range(1, 39))),  # well formed, longer than any command: oversized there
     ]
+    assert len(bad[-1]) > m.MAX_COMMAND_WIRE >= len(raw_frame(m.Home.ID, 204, bytes(range(1, 38))))
     replies0 = len(p.got.replies)
     for w in bad:
         p.send_raw(b"\x00\x00" + w)  # leading delimiters (empty frames) are ignored, not counted

@@ -79,7 +79,7 @@ def test_the_device_contract_refuses_an_inconsistent_schema(tmp_path) -> None:
         "allowed": text.replace('name = "HOME"\nid = 0x04\ndirection = "host_to_device"\nreply = "ACK"\nallowed = []\n',
                                 'name = "HOME"\nid = 0x04\ndirection = "host_to_device"\nreply = "ACK"\n'),
         "default": text.replace('type = "u8", default = 80,', 'type = "u8", default = 8,'),
-        "sample_ring": text.replace("sample_ring = { value = 12,", "sample_ring = { value = 200,"),
+        "sample_ring": text.replace("sample_ring = { value = 13,", "sample_ring = { value = 200,"),
     }
     for what, edited in broken.items():
         assert edited != text, f"{what}: edit did not apply; update the test to the schema"

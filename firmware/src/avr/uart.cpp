@@ -25,48 +25,42 @@ ISR(USART_RX_vect) {
 }
 
 // Data register empty: the next queued byte to UDR0, or the interrupt off when none waits. At
-// 1 Mbaud this runs 100,000 times a second, so it is written out by hand: 48 cycles from the
-// vector to reti against 64 for the compiler's version (which saves r0, r1 and reloads the
-// volatile tail three times).
+// 1 Mbaud this runs 100,000 times a second, so it is written out by hand: 40 cycles from the
+// vector to reti (the compiler's version takes 64: it saves r0, r1 and reloads the volatile tail
+// three times). The byte-wide tail wraps at 256 by itself; the new tail is the pointer's low
+// byte less the buffer's, so no register beyond Z is needed for it.
+static_assert(jamrig::avr::kTxSize == 256, "the interrupt's tail wraps as a byte");
 ISR(USART_UDRE_vect, ISR_NAKED) {
   __asm__ __volatile__(
       "push r24\n\t"
       "in r24, __SREG__\n\t"
       "push r24\n\t"
-      "push r25\n\t"
       "push r30\n\t"
       "push r31\n\t"
       "lds r24, %[count]\n\t"
-      "tst r24\n\t"
-      "breq 2f\n\t"
-      "dec r24\n\t"
+      "subi r24, 1\n\t"
+      "brcs 2f\n\t"
       "sts %[count], r24\n\t"
       "lds r30, %[tail]\n\t"
       "ldi r31, 0\n\t"
-      "mov r25, r30\n\t"
       "subi r30, lo8(-(%[buf]))\n\t"
       "sbci r31, hi8(-(%[buf]))\n\t"
-      "ld r24, Z\n\t"
+      "ld r24, Z+\n\t"
       "sts %[udr], r24\n\t"
-      "inc r25\n\t"
-      "cpi r25, %[size]\n\t"
-      "brne 1f\n\t"
-      "clr r25\n\t"
-      "1: sts %[tail], r25\n\t"
-      "rjmp 3f\n\t"
-      "2: lds r24, %[ucsrb]\n\t"
-      "andi r24, %[keep]\n\t"
-      "sts %[ucsrb], r24\n\t"
-      "3: pop r31\n\t"
+      "subi r30, lo8(%[buf])\n\t"
+      "sts %[tail], r30\n\t"
+      "1: pop r31\n\t"
       "pop r30\n\t"
-      "pop r25\n\t"
       "pop r24\n\t"
       "out __SREG__, r24\n\t"
       "pop r24\n\t"
-      "reti\n\t" ::[count] "i"(&g_tx_count),
+      "reti\n\t"
+      "2: lds r24, %[ucsrb]\n\t"
+      "andi r24, %[keep]\n\t"
+      "sts %[ucsrb], r24\n\t"
+      "rjmp 1b\n\t" ::[count] "i"(&g_tx_count),
       [tail] "i"(&g_tx_tail), [buf] "i"(g_tx), [udr] "n"(_SFR_MEM_ADDR(UDR0)),
-      [ucsrb] "n"(_SFR_MEM_ADDR(UCSR0B)), [size] "n"(jamrig::avr::kTxSize),
-      [keep] "n"(uint8_t(~_BV(UDRIE0))));
+      [ucsrb] "n"(_SFR_MEM_ADDR(UCSR0B)), [keep] "n"(uint8_t(~_BV(UDRIE0))));
 }
 
 namespace jamrig {
@@ -95,17 +89,16 @@ int16_t uart_read() {
 
 bool uart_rx_pending() { return g_rx_count != 0; }
 
-uint16_t uart_tx_free() { return uint16_t(kTxSize - g_tx_count); }
+uint16_t uart_tx_free() { return uint16_t(kTxUsable - g_tx_count); }
 
 void uart_write(const uint8_t* p, uint16_t n) {
   // Copy first, publish the count once: one short critical section per frame, not per byte.
   uint8_t head = g_tx_head;
-  uint8_t first = uint8_t(kTxSize - head);  // room before the end of the ring
-  if (n < first) first = uint8_t(n);
+  uint16_t first = uint16_t(kTxSize - head);  // room before the end of the ring
+  if (n < first) first = n;
   memcpy(g_tx + head, p, first);
   memcpy(g_tx, p + first, n - first);
-  uint16_t end = uint16_t(head + n);
-  head = uint8_t(end >= kTxSize ? end - kTxSize : end);
+  head = uint8_t(head + n);
   uint8_t sreg = SREG;
   cli();
   g_tx_head = head;

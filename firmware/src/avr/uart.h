@@ -10,11 +10,12 @@ namespace jamrig {
 namespace avr {
 
 // Receive: the host waits for each reply, so one command frame (SET_CONFIG, the largest, is 44
-// bytes on the wire) and some slack. Transmit: a whole SAMPLES frame (123 bytes) fits while 85
-// bytes are still going out, so at 1 Mbaud the line keeps busy for the 0.85 ms the control loop
-// takes to notice the room and frame the next batch.
+// bytes on the wire) and some slack. Transmit: 256 bytes indexed by a byte that wraps by itself
+// (the interrupt then needs no bound check), of which 255 hold data (the count is a byte too):
+// a whole SAMPLES frame (123 bytes) fits while 132 bytes are still going out.
 constexpr uint8_t kRxSize = 64;
-constexpr uint8_t kTxSize = 208;
+constexpr uint16_t kTxSize = 256;
+constexpr uint8_t kTxUsable = uint8_t(kTxSize - 1);
 
 void uart_init();
 int16_t uart_read();  // -1 when empty

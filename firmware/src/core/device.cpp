@@ -27,6 +27,7 @@ void Device::begin(Hal& hal, uint32_t now_us, uint8_t reset_flags) {
 
 void Device::apply_config() {
   travel_steps_ = um_to_steps(int32_t(cfg_.travel_um), cfg_.steps_per_mm);
+  accel_steps_s2_ = um_accel_to_steps(cfg_.accel_um_s2, cfg_.steps_per_mm);
   load_.configure(cfg_.load_counts_per_n, cfg_.load_rated_n);
   hal_->set_hx711_fast(cfg_.hx711_rate_hz == 80);
   hal_->sampling_pause(true);
@@ -116,7 +117,7 @@ void Device::start_home() {
   motor_on_ = true;
   uint32_t max_steps = uint32_t(um_to_steps(int32_t(cfg_.travel_um + proto::device::kHomingExtraUm), cfg_.steps_per_mm));
   homing_.start(*hal_, motion_, max_steps, um_speed_to_hps(cfg_.home_speed_um_s, cfg_.steps_per_mm),
-                um_accel_to_steps(cfg_.accel_um_s2, cfg_.steps_per_mm));
+                accel_steps_s2_);
 }
 
 void Device::start_tare() {
@@ -127,7 +128,7 @@ void Device::start_move(int32_t target_steps, uint32_t speed_um_s) {
   hal_->set_motor_enable(true);
   motor_on_ = true;
   motion_.start(*hal_, target_steps, um_speed_to_hps(speed_um_s, cfg_.steps_per_mm),
-                um_accel_to_steps(cfg_.accel_um_s2, cfg_.steps_per_mm));
+                accel_steps_s2_);
 }
 
 OpResult Device::poll_op(Op op, FaultInfo& f) {
@@ -476,6 +477,7 @@ void Device::poll(uint32_t now_us) {
     if (r == Link::Rx::none) break;
     last_cmd_us_ = now_us;
     if (r == Link::Rx::command) dispatch(c);
+    send_samples();  // a command that plans a move, and its reply, take a while: the ring is emptied after each
   }
 
   // Operations.

@@ -124,6 +124,7 @@ class Device {
   int32_t vacuum_pa_;
   bool vacuum_valid_;
   int32_t travel_steps_;
+  uint32_t accel_steps_s2_;  // cfg_.accel_um_s2 in steps/s^2 (three divisions a move fewer)
   ValveOutputs out_;
   uint32_t now_us_;
   uint32_t last_cmd_us_;

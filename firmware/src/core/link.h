@@ -115,7 +115,7 @@ class Link {
   // every reply<M>() shares, out of line so that each message type costs only its encoder).
   JAMRIG_NOINLINE void send_cached(Hal& hal, uint8_t n);
 
-  proto::FrameReceiver rx_;
+  proto::BasicFrameReceiver<proto::kMaxCommandWire> rx_;  // commands only: the host sends nothing longer
   static constexpr uint8_t kNakMax = uint8_t(proto::kHeaderBytes + proto::Nak::kFixedSize + proto::kCrcBytes + 2);
   uint8_t cache_[kReplyMax];
   uint8_t nak_[kNakMax];

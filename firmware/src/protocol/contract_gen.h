@@ -11,7 +11,7 @@ namespace proto {
 namespace device {
 constexpr uint32_t kMaxVacuumPa = 85000UL;  // Pa: largest vacuum target accepted (INFO max_vacuum_pa)
 constexpr uint32_t kSamplesPerFrame = 6UL;  // 1: samples in a full SAMPLES frame (INFO samples_per_frame)
-constexpr uint32_t kSampleRing = 12UL;  // 1: telemetry samples the device buffers before it drops
+constexpr uint32_t kSampleRing = 13UL;  // 1: telemetry samples the device buffers before it drops
 constexpr uint32_t kSampleFlushMs = 20UL;  // ms: a SAMPLES frame leaves at the latest this long after its first sample
 constexpr uint32_t kTelemetryLineSharePct = 93UL;  // %: share of the line telemetry may fill (sets INFO max_sample_rate_hz)
 constexpr uint32_t kTareConversions = 8UL;  // 1: HX711 conversions averaged by TARE

@@ -221,24 +221,5 @@ DecodeError decode_wire(const uint8_t* wire, size_t n, uint8_t* buf, FrameView& 
   return decode_body(wire, n - 1, buf, out);
 }
 
-FrameReceiver::Result FrameReceiver::push(uint8_t byte) {
-  if (byte != 0) {
-    if (overflow_) return Result::none;
-    if (len_ >= kMaxWire - 1) {
-      overflow_ = true;
-      len_ = 0;
-      return Result::none;
-    }
-    buf_[len_++] = byte;
-    return Result::none;
-  }
-  size_t n = len_;
-  bool over = overflow_;
-  len_ = 0;
-  overflow_ = false;
-  error_ = over ? DecodeError::oversized : decode_body(buf_, n, buf_, frame_);
-  return error_ == DecodeError::ok ? Result::frame : Result::error;
-}
-
 }  // namespace proto
 }  // namespace jamrig

@@ -62,24 +62,49 @@ DecodeError decode_body(const uint8_t* enc, size_t n, uint8_t* buf, FrameView& o
 // Decodes one whole wire frame that must end in its single 0x00 delimiter.
 DecodeError decode_wire(const uint8_t* wire, size_t n, uint8_t* buf, FrameView& out);
 
-// Collects bytes from a stream into frames, resynchronising at every 0x00.
-class FrameReceiver {
+// Collects bytes from a stream into frames, resynchronising at every 0x00. kCapacity is the
+// longest wire frame it takes (delimiter included); a longer one is dropped as oversized. A
+// device receives commands only: BasicFrameReceiver<kMaxCommandWire> keeps its RAM to those.
+enum class RxResult : uint8_t { none, frame, error };
+
+template <size_t kCapacity>
+class BasicFrameReceiver {
  public:
-  enum class Result : uint8_t { none, frame, error };
+  using Result = RxResult;
 
   // Feeds one byte. On Result::frame, frame() is valid until the next push; on Result::error,
   // error() says why the frame was dropped.
-  Result push(uint8_t byte);
+  Result push(uint8_t byte) {
+    if (byte != 0) {
+      if (overflow_) return Result::none;
+      if (len_ >= kCapacity - 1) {
+        overflow_ = true;
+        len_ = 0;
+        return Result::none;
+      }
+      buf_[len_++] = byte;
+      return Result::none;
+    }
+    size_t n = len_;
+    bool over = overflow_;
+    len_ = 0;
+    overflow_ = false;
+    error_ = over ? DecodeError::oversized : decode_body(buf_, n, buf_, frame_);
+    return error_ == DecodeError::ok ? Result::frame : Result::error;
+  }
   const FrameView& frame() const { return frame_; }
   DecodeError error() const { return error_; }
 
  private:
-  uint8_t buf_[kMaxWire];
+  static_assert(kCapacity >= 2 && kCapacity <= kMaxWire, "a frame receiver holds 2 .. kMaxWire bytes");
+  uint8_t buf_[kCapacity];
   size_t len_ = 0;
   bool overflow_ = false;
   FrameView frame_{};
   DecodeError error_ = DecodeError::ok;
 };
+
+using FrameReceiver = BasicFrameReceiver<kMaxWire>;
 
 }  // namespace proto
 }  // namespace jamrig

@@ -15,7 +15,7 @@ namespace jamrig {
 namespace proto {
 
 constexpr uint8_t kProtocolVersion = 1;
-constexpr uint32_t kSchemaHash = 0x7B1758CBUL;
+constexpr uint32_t kSchemaHash = 0x2EE3D124UL;
 constexpr size_t kHeaderBytes = 3;
 constexpr size_t kCrcBytes = 2;
 constexpr uint16_t kCrcPolynomial = 0x1021;  // CRC-16/CCITT-FALSE: unreflected, no final xor
@@ -23,6 +23,7 @@ constexpr uint16_t kCrcInit = 0xFFFF;
 constexpr size_t kMaxPayload = 120;
 constexpr size_t kMaxFrame = 125;  // decoded: header + payload + CRC
 constexpr size_t kMaxWire = 127;  // COBS-encoded frame plus its 0x00 delimiter
+constexpr size_t kMaxCommandWire = 44;  // the longest host-to-device frame, as kMaxWire
 
 enum class DecodeError : uint8_t {
   ok = 0,

@@ -86,13 +86,14 @@ def stream(baud: int, seconds: float | None = None) -> Stream:
                   pass_max_us=run.pass_max_cycles / 16, passes=run.pass_count)
 
 
-CYCLE_S = 9.5  # emulated seconds of the cycle-like script
+CYCLE_S = 600.0  # emulated seconds of the cycle-like script: ten minutes
+CYCLE_PERIOD_S = 24.0  # one cycle's moves
 
 
 def cycle_script(rate_hz: int) -> list[tuple[int, bytes]]:
-    """What a cycle asks of the firmware besides telemetry: HOME (5 mm/s, 2 kHz steps), a 20 mm move
-    at 10 mm/s (4 kHz), a slow lift at 1 mm/s (400 Hz), and the host's HEARTBEAT / GET_STATUS ten
-    times a second throughout."""
+    """What cycles ask of the firmware besides telemetry, every CYCLE_PERIOD_S for CYCLE_S: HOME (5 mm/s,
+    2 kHz steps), a 30 mm move down at 10 mm/s (4 kHz), a 10 mm lift at 1 mm/s (400 Hz), GET_STATUS twice a
+    second, and the host's HEARTBEAT ten times a second throughout."""
     config = dataclasses.replace(BASE_CONFIG, sample_rate_hz=rate_hz, home_speed_um_s=5000)
     seq = 0
 
@@ -101,20 +102,32 @@ def cycle_script(rate_hz: int) -> list[tuple[int, bytes]]:
         seq += 1
         return seq
 
-    out = [(at_s(0.05), frame(m.SetConfig(config=config), nxt())), (at_s(0.10), frame(m.Home(), nxt())),
-           (at_s(1.0), frame(m.Move(target_um=20000, speed_um_s=10000), nxt())),
-           (at_s(3.5), frame(m.Move(target_um=15000, speed_um_s=1000), nxt()))]
-    for k in range(3, 90, 5):
-        out.append((at_s(k / 10), frame(m.GetStatus(), nxt())))
+    out = [(at_s(0.05), frame(m.SetConfig(config=config), nxt()))]
+    t0 = 0.1
+    while t0 + CYCLE_PERIOD_S <= CYCLE_S:
+        out += [(at_s(t0), frame(m.Home(), nxt())),
+                (at_s(t0 + 5.0), frame(m.Move(target_um=30000, speed_um_s=10000), nxt())),
+                (at_s(t0 + 10.0), frame(m.Move(target_um=20000, speed_um_s=1000), nxt()))]
+        out += [(at_s(t0 + k / 2), frame(m.GetStatus(), nxt())) for k in range(int(2 * CYCLE_PERIOD_S))]
+        t0 += CYCLE_PERIOD_S
     return as_host_sends(out, CYCLE_S)
 
 
-def cycle_losses(baud: int, rate_hz: int) -> tuple[int, int]:
-    """(samples received, samples lost) over the cycle-like script at rate_hz."""
+@dataclasses.dataclass
+class CycleRun:
+    received: int  # samples in SAMPLES frames after the configuration
+    lost: int  # samples missing between them (the firmware's counters)
+    refused: int  # NAKs and FAULTs: commands the script's cycles did not get done
+
+
+def cycle_losses(baud: int, rate_hz: int) -> CycleRun:
+    """Samples received and lost over the cycle-like script at rate_hz."""
     run = run_timing(firmware_elf(baud), CYCLE_S, cycle_script(rate_hz), quiet=True)
-    frames = [f.message for c, f in run.frames() if isinstance(f.message, m.Samples) and c >= at_s(0.2)]
+    decoded = run.frames()
+    frames = [f.message for c, f in decoded if isinstance(f.message, m.Samples) and c >= at_s(0.2)]
     lost = sum((b.first_counter - (a.first_counter + len(a.samples))) % 2**32 for a, b in itertools.pairwise(frames))
-    return sum(len(f.samples) for f in frames[1:]), lost
+    refused = sum(isinstance(f.message, (m.Nak, m.Fault)) for _, f in decoded)
+    return CycleRun(sum(len(f.samples) for f in frames[1:]), lost, refused)
 
 
 def figures() -> list[Figure]:
@@ -141,21 +154,24 @@ def figures() -> list[Figure]:
             "INFO max_sample_rate_hz", float(s.rate_hz), "zero loss", met=s.lost == 0,
             note=f"{s.window_s:.1f} emulated s measured ({s.wall_s:.0f} s wall); gaps {s.gaps}, "
                  f"dropped {s.dropped}, frame errors {s.frame_errors}; higher rates are NAKed by SET_CONFIG"))
-    for s in got:
-        rates = [s.rate_hz] + [r for r in (4000, 3600, 3000) if r < s.rate_hz]
-        parts, lossless = [], 0
-        for rate in rates:
-            received, lost = cycle_losses(s.baud, rate)
-            parts.append(f"{rate} Hz: {lost} of {received + lost} lost")
-            if lost == 0:
-                lossless = rate
-                break
+    def lossless_in_cycles(s: Stream) -> tuple[int, list[str]]:
+        parts = []
+        for rate in [s.rate_hz] + [r for r in (4000, 3600, 3000) if r < s.rate_hz]:
+            c = cycle_losses(s.baud, rate)
+            parts.append(f"{rate} Hz: {c.lost} of {c.received + c.lost} lost, {c.refused} commands refused")
+            if c.lost == 0:
+                return rate, parts
+        return 0, parts
+
+    with ThreadPoolExecutor(len(got)) as pool:
+        cycles = list(pool.map(lossless_in_cycles, got))
+    for s, (lossless, parts) in zip(got, cycles, strict=True):
         out.append(Figure(
             f"max sample rate with zero loss during a cycle-like script at {s.baud} baud", float(lossless), "Hz",
-            "INFO max_sample_rate_hz", float(s.rate_hz), "",
-            note=f"{CYCLE_S:g} emulated s: HOME at 2 kHz steps, a move at 4 kHz, a lift at 400 Hz, HEARTBEAT / "
-                 f"GET_STATUS 10 times a second; {'; '.join(parts)} (losses are counted by the firmware and "
-                 "the host, never silent)"))
+            "INFO max_sample_rate_hz", float(s.rate_hz), "= INFO maximum", met=lossless == s.rate_hz,
+            note=f"{CYCLE_S:g} emulated s of {CYCLE_PERIOD_S:g} s cycles: HOME at 2 kHz steps, a move at 4 kHz, a "
+                 f"lift at 400 Hz, GET_STATUS twice and HEARTBEAT ten times a second; {'; '.join(parts)} (losses "
+                 "are counted by the firmware and the host, never silent)"))
     ring = ring_samples()
     for s in got:
         cover_us = ring * 1e6 / s.rate_hz

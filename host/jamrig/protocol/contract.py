@@ -83,7 +83,7 @@ class DeviceLimits:
 DEVICE = DeviceLimits(
     max_vacuum_pa=85000,
     samples_per_frame=6,
-    sample_ring=12,
+    sample_ring=13,
     sample_flush_ms=20,
     telemetry_line_share_pct=93,
     tare_conversions=8,

@@ -108,13 +108,15 @@ def decode_frame(wire: bytes) -> Frame:
 class FrameSplitter:
     """Splits an arbitrary byte stream at its 0x00 delimiters into frames that passed COBS and CRC.
 
-    `feed` yields a RawFrame or a FrameError for every delimiter seen. A run longer than the largest frame is
-    discarded as it arrives (memory stays bounded) and reported as `oversized` when its delimiter comes.
+    `feed` yields a RawFrame or a FrameError for every delimiter seen. A run longer than `max_encoded` bytes (the
+    largest frame's; a device's receiver holds the longest command's) is discarded as it arrives (memory stays
+    bounded) and reported as `oversized` when its delimiter comes.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, max_encoded: int = MAX_ENCODED) -> None:
         self._buf = bytearray()
         self._overflow = False
+        self._max = max_encoded
 
     def feed(self, chunk: bytes) -> Iterator[RawFrame | FrameError]:
         start = 0
@@ -139,7 +141,7 @@ class FrameSplitter:
         if self._overflow:
             return
         self._buf += data
-        if len(self._buf) > MAX_ENCODED:
+        if len(self._buf) > self._max:
             self._buf.clear()
             self._overflow = True
 

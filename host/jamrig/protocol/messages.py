@@ -11,12 +11,13 @@ from enum import IntEnum, IntFlag
 from typing import ClassVar, Union
 
 PROTOCOL_VERSION = 1
-SCHEMA_HASH = 0x7B1758CB
+SCHEMA_HASH = 0x2EE3D124
 HEADER_BYTES = 3
 CRC_BYTES = 2
 MAX_PAYLOAD = 120
 MAX_FRAME = 125  # decoded: header + payload + CRC
 MAX_WIRE = 127  # COBS-encoded frame plus its 0x00 delimiter
+MAX_COMMAND_WIRE = 44  # the longest host-to-device frame, as MAX_WIRE: a device's receiver
 
 DECODE_ERRORS: dict[str, str] = {
     "empty": "zero bytes between two delimiters",

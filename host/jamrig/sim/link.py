@@ -20,7 +20,7 @@ class SimLink:
     """Bytes in (`feed`), commands executed through `execute`, bytes out (`tx` then `wire`, `uart_tick`)."""
 
     def __init__(self, baud: int, tick_s: float, on_command: Callable[[], None]) -> None:
-        self.split = FrameSplitter()
+        self.split = FrameSplitter(m.MAX_COMMAND_WIRE - 1)  # a device receives commands only, as the firmware
         self.on_command = on_command  # every decoded command restarts the watchdog
         self.tx = bytearray()
         self.wire = bytearray()
