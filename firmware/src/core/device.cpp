@@ -406,7 +406,7 @@ void Device::publish_inputs() {
 void Device::send_samples() {
   // The ready batches the transmit queue has room for, at most two a call (a slow pass leaves
   // more than one; without a bound a line kept full would hold the pass here for good). A pass
-  // calls it twice: before its commands and after its outputs.
+  // calls it before each command it takes and after its outputs.
   for (uint8_t k = 0; k < 2; ++k) {
     uint8_t n = telemetry_.batch(now_us_);
     if (n == 0) return;
@@ -466,18 +466,16 @@ void Device::poll(uint32_t now_us) {
     if (check_faults(in, cfg_, f)) raise_fault(f);
   }
 
-  // A ready SAMPLES batch goes out before the commands too: a command that plans a move takes
-  // some 10,000 cycles, and the sample ring should be as empty as it can be when it starts.
-  send_samples();
-
-  // Commands (a bounded number of frames per pass).
+  // Commands (a bounded number of frames per pass), each after a ready SAMPLES batch: a command
+  // that plans a move takes some 10,000 cycles and its reply goes out first, so the sample ring
+  // should be as empty as it can be before each one.
   for (uint8_t i = 0; i < 4; ++i) {
+    send_samples();
     Command c;
     Link::Rx r = link_.poll(*hal_, c);
     if (r == Link::Rx::none) break;
     last_cmd_us_ = now_us;
     if (r == Link::Rx::command) dispatch(c);
-    send_samples();  // a command that plans a move, and its reply, take a while: the ring is emptied after each
   }
 
   // Operations.

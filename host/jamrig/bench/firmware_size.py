@@ -11,6 +11,7 @@ from jamrig.bench.figure import Figure, at_most
 
 ROOT = Path(__file__).resolve().parents[3]
 ELF = ROOT / "firmware" / "build" / "uno" / "firmware.elf"
+FLASH_TARGET = 0.55  # headroom for what the device side still has to take (a schema check, policy tables)
 
 
 def _check_size() -> Any:
@@ -28,8 +29,10 @@ def figures() -> list[Figure]:
     flash, ram = cs.sizes(str(ELF))
     f_frac, r_frac = flash / cs.FLASH_LIMIT, ram / cs.RAM_TOTAL
     return [
-        Figure("firmware flash", f_frac, "fraction", f"the Uno's {cs.FLASH_LIMIT} B", 0.60, "<= 0.60",
-               ratio=f_frac, met=at_most(f_frac, 0.60), note=f"{flash} B (.text + .data)"),
+        Figure("firmware flash", f_frac, "fraction", f"the Uno's {cs.FLASH_LIMIT} B", FLASH_TARGET,
+               f"<= {FLASH_TARGET:.2f}", ratio=f_frac, met=at_most(f_frac, FLASH_TARGET),
+               note=f"{flash} B (.text + .data), {int(FLASH_TARGET * cs.FLASH_LIMIT) - flash} B below the target "
+                    f"(the build's own budget is {cs.BUDGET:.0%})"),
         Figure("firmware static RAM", r_frac, "fraction", f"the Uno's {cs.RAM_TOTAL} B", 0.60, "<= 0.60",
                ratio=r_frac, met=at_most(r_frac, 0.60),
                note=f"{ram} B (.data + .bss + .noinit), {cs.RAM_TOTAL - ram} B left for the stack"),
