@@ -64,15 +64,6 @@ def max_wire(s: sch.Schema, payload: int | None = None) -> tuple[int, int]:
     return frame, wire
 
 
-def largest_payload(s: sch.Schema, m: sch.Message) -> int:
-    """A message's largest payload: its fixed fields plus the longest tail it allows."""
-    tail = m.fields[-1] if m.fields and m.fields[-1].is_tail else None
-    fixed = s.fixed_size([f for f in m.fields if not f.is_tail])
-    if tail is None:
-        return fixed
-    return fixed + tail.max * (s.fixed_size(s.structs[tail.array].fields) if tail.array else 1)
-
-
 # ------------------------------------------------------------------------------ Python
 
 
@@ -131,7 +122,7 @@ def py_units(fields: list[sch.Field]) -> str:
 
 def command_wire(s: sch.Schema) -> int:
     """The longest host-to-device frame on the wire (delimiter included): all a device's receiver holds."""
-    return max_wire(s, max(largest_payload(s, m) for m in s.commands))[1]
+    return max_wire(s, max(s.largest_payload(m) for m in s.commands))[1]
 
 
 def gen_python(s: sch.Schema) -> str:
@@ -418,7 +409,7 @@ def gen_cpp(s: sch.Schema) -> str:
         fsize = s.fixed_size(fixed)
         o += [f"// {m.doc}", f"struct {cls} {{", f"  static constexpr uint8_t kId = 0x{m.id:02X};"]
         o += [f"  static constexpr size_t kFixedSize = {fsize};"]
-        o += [f"  static constexpr size_t kMaxSize = {largest_payload(s, m)};  // largest payload"]
+        o += [f"  static constexpr size_t kMaxSize = {s.largest_payload(m)};  // largest payload"]
         o += cpp_struct_members(s, m.fields)
         o += ["};", ""]
         unused = "" if m.fields else "  (void)v; (void)p;\n"

@@ -116,6 +116,14 @@ class Schema:
                 size += self.fixed_size(self.structs[f.struct].fields)
         return size
 
+    def largest_payload(self, m: Message) -> int:
+        """A message's largest payload: its fixed fields plus the longest tail it allows (a tail has a max)."""
+        tail = m.fields[-1] if m.fields and m.fields[-1].is_tail else None
+        size = self.fixed_size(m.fields)
+        if tail is not None:
+            size += tail.max * (self.fixed_size(self.structs[tail.array].fields) if tail.array else 1)
+        return size
+
     def message(self, name: str) -> Message:
         for m in self.messages:
             if m.name == name:
@@ -215,13 +223,10 @@ def _check(s: Schema) -> None:
                 raise SchemaError(f"{m.name}.{f.name}: unknown struct {f.array!r}")
             if f.enum and f.enum not in s.enums:
                 raise SchemaError(f"{m.name}.{f.name}: unknown enum {f.enum!r}")
-        size = s.fixed_size(m.fields)
         tail = m.fields[-1] if m.fields and m.fields[-1].is_tail else None
-        if tail is not None:
-            if tail.max is None:
-                raise SchemaError(f"{m.name}.{tail.name}: needs max")
-            item = s.fixed_size(s.structs[tail.array].fields) if tail.array else 1
-            size += tail.max * item
+        if tail is not None and tail.max is None:
+            raise SchemaError(f"{m.name}.{tail.name}: needs max")
+        size = s.largest_payload(m)
         if size > s.max_payload:
             raise SchemaError(f"{m.name}: largest payload {size} > max_payload {s.max_payload}")
         if m.direction == "host_to_device":
