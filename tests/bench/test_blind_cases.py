@@ -113,10 +113,10 @@ def check_summary(summary: pd.DataFrame, setpoints: list[float], repeats: int) -
 )
 def test_format_and_run_order(detail: str, index: int, kind: str, effect: str | None) -> None:
     case = build_case(index, 21, kind, effect, shape_overrides={"detail": detail})
-    if "rate_dependence" in [e.name for e in case.effects]:
-        pytest.skip("rate dependence changes the detail")
+    needs_traces = {"rate_dependence", "frame_compliance"} & {e.name for e in case.effects}
     sh = case.shape
-    assert sh["detail"] == detail and isinstance(sh["label"], str)
+    assert sh["detail"] == ("traces" if needs_traces else detail) and isinstance(sh["label"], str)
+    detail = str(sh["detail"])
     for key in (
         "setpoints_kpa",
         "real_repeats",
@@ -221,6 +221,13 @@ def test_rate_dependence_only_where_it_can_be_seen() -> None:
         sh = case.shape
         ratio = float(sh["real_lift_speed_mm_s"]) / float(sh["sim_lift_speed_mm_s"])  # type: ignore[arg-type]
         assert abs(np.log(ratio)) >= np.log(1.3) - 1e-9 and case.sim_traces is not None
+
+
+@pytest.mark.parametrize("detail", ["real_summary", "sim_summary", "summary"])
+def test_frame_compliance_is_drawn_with_traces_on_both_sides(detail: str) -> None:
+    case = build_case(2, 5, "single", "frame_compliance", shape_overrides={"detail": detail})
+    assert case.shape["detail"] == "traces" and case.sim_traces is not None and case.real_traces is not None
+    assert case.effects[0].delta_chi2_trace > 0.0 and not case.effects[0].clipped
 
 
 def test_delta_chi2_matches_truth_and_target() -> None:

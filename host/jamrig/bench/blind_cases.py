@@ -14,7 +14,8 @@ Vocabulary forms (each effect draws one; one magnitude is scaled to a target del
   falls with vacuum; the holding force follows the vacuum at release.
 - pressure_offset: gauge error, regulator holds the reading: constant offset (seen when vented), gain, gain above
   an onset (both zero when vented); either sign.
-- frame_compliance: spring in series with the bag, linear or progressive (stiffening); holding force unchanged.
+- frame_compliance: spring in series with the bag, linear or progressive (stiffening); holding force unchanged, so
+  only where both sides have traces.
 - jamming_threshold: sharp, logistic or linear-ramp jamming above a threshold, with or without residual friction.
 - packing_history: grip x (1 + g (p_prev - p) / 50 kPa) on the previous gripping cycle, the same on an exponentially
   weighted memory of earlier gripping cycles, or a saturating (tanh) gain; vented cycles are skipped.

@@ -14,7 +14,7 @@ from .mods import Modifiers
 from .oov import draw_oov
 from .physics import Solution, solve
 from .rig import SideRig, draw_side
-from .shape import Shape, draw_shape, make_rate_visible
+from .shape import Shape, draw_shape, make_rate_visible, make_traces_visible
 from .strength import Reference, combined_mods, scale_to_target, sigma_n
 from .traces import render
 
@@ -100,6 +100,8 @@ def build_case(
     names = _effect_names(kind, effect, rng_e)
     if "rate_dependence" in names:
         shape = make_rate_visible(shape, rng_e)
+    if "frame_compliance" in names:
+        shape = make_traces_visible(shape)
     rng_r = _rng(seed, index, STREAM_RIG)
     law = draw_law(rng_r, shape.sim_law, shape.grain)
     real = draw_side(rng_r, shape, law, real=True)

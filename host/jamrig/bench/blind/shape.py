@@ -141,6 +141,12 @@ def draw_speeds(rng: np.random.Generator, mode: str) -> tuple[float, float]:
     return real, float(np.clip(real / np.exp(log_ratio), 0.2, 6.0))
 
 
+def make_traces_visible(shape: Shape) -> Shape:
+    """The shape with traces on both sides: an effect seen only in the traces, against the simulation's, needs them
+    (frame compliance leaves the holding force unchanged)."""
+    return shape if shape.detail == "traces" else replace(shape, detail="traces")
+
+
 def make_rate_visible(shape: Shape, rng: np.random.Generator) -> Shape:
     """The shape changed (if needed) so that rate dependence can be seen: speeds differ and both sides have traces
     (a summary carries no lift speed, so without traces on both sides the speed ratio is unknown)."""
@@ -149,6 +155,4 @@ def make_rate_visible(shape: Shape, rng: np.random.Generator) -> Shape:
         mode = "fast3x" if rng.random() < 0.5 else "different"
         real, sim = draw_speeds(rng, mode)
         out = replace(out, speed_mode=mode, real_lift_speed_mm_s=real, sim_lift_speed_mm_s=sim)
-    if out.detail != "traces":
-        out = replace(out, detail="traces")
-    return out
+    return make_traces_visible(out)
