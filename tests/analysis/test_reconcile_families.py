@@ -4,6 +4,7 @@ out-of-vocabulary physics (campaigns built from holding-force laws here, not by 
 from types import SimpleNamespace
 
 import numpy as np
+import pandas as pd
 import pytest
 from campaigns import (
     SPS,
@@ -24,9 +25,9 @@ from jamrig_analysis.reconcile.align import align
 from jamrig_analysis.reconcile.candidates import candidate
 from jamrig_analysis.reconcile.diagnose import diagnose
 from jamrig_analysis.reconcile.fit import fit_model
-from jamrig_analysis.reconcile.locate import locate
+from jamrig_analysis.reconcile.locate import Signal, locate
 from jamrig_analysis.reconcile.measure import build_context
-from jamrig_analysis.reconcile.select import _common_effect
+from jamrig_analysis.reconcile.select import _common_effect, evidence_z
 
 
 def reconcile_data(sim, real, out) -> Report:
@@ -325,3 +326,28 @@ def test_an_ambiguity_about_more_than_the_second_effect_names_nothing():
     assert _common_effect(best, [m("seal_suction", "membrane_stretch"), m("pressure_offset", "wear")], ranked,
                           base=60.0) is None  # no effect common to every rival
     assert _common_effect(best, [m("wear")], ranked, base=60.0) is None  # a single rival: not a second-effect doubt
+
+
+def _trace(feature: str, z: float, direction: float) -> Signal:
+    return Signal(feature, "x", z, None, 6, None, "", pd.DataFrame(), direction)
+
+
+def test_a_trace_signal_below_detection_still_counts_for_the_family_that_predicts_it():
+    leak, compliance = candidate("pressure_leak"), candidate("frame_compliance")
+    drop = [_trace("pressure_drop_kpa", 4.0, 1.0)]
+    assert evidence_z(leak, drop) == 0.0  # below the detection level: not evidence that it is there ...
+    assert evidence_z(leak, drop, credit=True) == 4.0  # ... but likelihood for it among models of a mismatch
+    assert evidence_z(leak, [_trace("pressure_drop_kpa", 2.5, 1.0)], credit=True) == 0.0
+    # a stiffness moves with any change of the grip: it counts only when detected
+    assert evidence_z(compliance, [_trace("chord_stiffness_n_per_mm", 4.0, -1.0)], credit=True) == 0.0
+    assert evidence_z(compliance, [_trace("chord_stiffness_n_per_mm", 6.0, -1.0)], credit=True) == 6.0
+
+
+def test_a_pull_driven_leak_below_the_trace_detection_level_is_not_taken_for_membrane_stretch():
+    # a blind case (independent generator): the bag leaks in proportion to the pull; its phase-6 vacuum drop is at
+    # 4.7 sigma, under the 5 sigma detection level, and stretch fits the force alone about as well
+    case = independent_case(115, 11)
+    assert case.truth == ["pressure_leak"] and case.forms == ["pressure_leak:tension"]
+    al = align(case.sim, case.real)
+    dg = diagnose(al, locate(al))
+    assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["pressure_leak"]

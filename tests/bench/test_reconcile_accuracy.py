@@ -89,3 +89,16 @@ def test_a_small_bench_writes_its_scores(tmp_path: Path, generator: str):
     assert saved["summary"]["trials"] == 2 and len(saved["trials"]) == 2
     assert saved["summary"]["errors"] == [] and doc["summary"]["generator"] == generator
     assert (tmp_path / "confusion.png").stat().st_size > 0
+
+
+def test_make_bench_draws_a_fresh_blind_seed_unless_one_is_given(monkeypatch: pytest.MonkeyPatch):
+    from jamrig.bench.analysis_speed import BLIND_SEED_ENV, EXAMINED_SEEDS, blind_seed
+
+    monkeypatch.delenv(BLIND_SEED_ENV, raising=False)
+    seeds = {blind_seed()[0] for _ in range(20)}
+    assert len(seeds) > 1 and not seeds & set(EXAMINED_SEEDS)
+    monkeypatch.setenv(BLIND_SEED_ENV, "42")
+    assert blind_seed() == (42, f"from {BLIND_SEED_ENV}")
+    monkeypatch.setenv(BLIND_SEED_ENV, "forty-two")
+    with pytest.raises(SystemExit, match="expected an integer seed"):
+        blind_seed()

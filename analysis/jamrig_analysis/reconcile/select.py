@@ -1,7 +1,8 @@
 """Choose the explanation: every family's best form, pairs of families, and the rules that name one, two or none.
 
 Score of a model = BIC of the peak forces (chi-square + effective df x ln n) - the chi-square of the trace
-signals it explains (each detected trace feature a family shows, z^2 capped) - a prior for rate dependence when
+signals it explains (each trace feature at >= EVIDENCE_CREDIT_Z a family shows, z^2 capped; those any change of
+the grip moves only when detected) - a prior for rate dependence when
 the lift speeds differ + PAIR_PENALTY per effect beyond the first. The best-scoring model is named when it gains
 >= BIC_MIN_GAIN over the simulation as is, predicts held-out setpoints and repeats at least as well, and leaves no
 structured residual; a model that leaves structure but explains most of the mismatch is named with that caveat
@@ -50,6 +51,9 @@ CANCEL_RATIO = 1.5  # an effect of a pair alone changing the force this much mor
 EXPLAINED_SHARE = 0.9  # named with a caveat when it explains this share of the excess chi-square ...
 CAVEAT_Z = 5.0  # ... and what it leaves is below this significance
 EVIDENCE_Z_CAP = 25.0
+EVIDENCE_CREDIT_Z = 3.0
+GRIP_MOVED_FEATURES = frozenset({"grip_stiffness_n_per_mm", "chord_stiffness_n_per_mm", "saturated_peaks",
+                                 "peak_plateau_fraction"})
 RATE_PRIOR = 6.0
 POOL = 3  # pairs are also tried among the next best singles up to this rank
 SHAPED = ("membrane_stretch", "jamming_threshold")
@@ -64,6 +68,7 @@ class FamilyFit:
     family: Family
     forms: list[ModelFit] = field(default_factory=list)
     evidence_z: float = 0.0
+    credit_z: float = 0.0
     excluded: str | None = None
     signature_failed: str | None = None  # alone, its shape is not there (e.g. a uniform gain fits as well)
 
@@ -105,17 +110,27 @@ class Choice:
     leaves_structure: bool = False  # named with the caveat that structure remains (a discrepancy is added)
 
 
-def evidence_z(fam: Family, signals: list[Signal]) -> float:
+def evidence_z(fam: Family, signals: list[Signal], credit: bool = False) -> float:
     """Significance of the trace signals the family shows (in its direction): the largest detected one, or, where
     the family shows in several features measured in different phases (drift: the pre-contact slope and the force
-    after the release), their Stouffer combination when that reaches the detection level; 0 when neither does."""
+    after the release), their Stouffer combination when that reaches the detection level; 0 when neither does.
+
+    credit: the evidence a model earns in the score instead. Among models that explain a detected mismatch, a
+    trace signal is likelihood for the family that predicts it down to EVIDENCE_CREDIT_Z; features that any change
+    of the grip also moves (stiffness, peaks at one level) count only when detected."""
+    def counts(s: Signal) -> bool:
+        if not credit or s.feature in GRIP_MOVED_FEATURES:
+            return s.detected
+        return s.significance >= EVIDENCE_CREDIT_Z
+
+    level = EVIDENCE_CREDIT_Z if credit else TRACE_ALPHA_Z
     shown = [s for s in signals if s.feature in fam.evidence
              and (fam.evidence_sign == 0.0 or s.direction == fam.evidence_sign)]
-    zs = [s.significance for s in shown if s.detected]
+    zs = [s.significance for s in shown if counts(s)]
     best = float(max(zs)) if zs else 0.0
     if len(shown) > 1 and len({s.phase for s in shown}) == len(shown):
         combined = float(abs(sum(s.significance * s.direction for s in shown)) / np.sqrt(len(shown)))
-        if combined >= TRACE_ALPHA_Z:
+        if combined >= level:
             best = max(best, combined)
     return best
 
@@ -133,7 +148,7 @@ def score(fit: ModelFit, fams: dict[str, FamilyFit], ctx: ModelContext) -> float
     for name in set(fit.families):
         ff = fams.get(name)
         if ff is not None:
-            s -= min(ff.evidence_z, EVIDENCE_Z_CAP) ** 2
+            s -= min(ff.credit_z, EVIDENCE_Z_CAP) ** 2
         if name == "rate_dependence" and ctx.lift_speed_z >= 5.0:
             s -= RATE_PRIOR  # the lift speeds differ: a force that depends on speed is expected (alone or in a pair)
     return s
@@ -167,7 +182,7 @@ def fit_families(ctx: ModelContext, y: np.ndarray, sigma: np.ndarray, signals: l
     available = {s.feature for s in signals}
     out: dict[str, FamilyFit] = {}
     for fam in (*CANDIDATES, *REFERENCES):
-        ff = FamilyFit(fam, evidence_z=evidence_z(fam, signals))
+        ff = FamilyFit(fam, evidence_z=evidence_z(fam, signals), credit_z=evidence_z(fam, signals, credit=True))
         out[fam.name] = ff
         why = fam.unusable_reason(ctx)
         if why is None and fam.requires_signal and not any(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import secrets
 import tempfile
 import time
 from pathlib import Path
@@ -13,6 +15,22 @@ from jamrig.protocol import messages as m
 
 SETPOINTS_KPA = (0.0, 10.0, 20.0, 30.0, 40.0, 55.0, 70.0, 85.0)
 MIRROR_TRIALS = 40  # the simulated rig's generator takes ~3 s a case
+# The blind generator's seed: a fresh one every run, so that the figures are measured on cases no rule of
+# reconcile was examined on (rules examined on the failures of one fixed seed fit that seed; seeds 7 and 11 were).
+# Set it to reproduce a run: the seed is in each figure's note.
+BLIND_SEED_ENV = "JAMRIG_BLIND_SEED"
+EXAMINED_SEEDS = (7, 11)
+
+
+def blind_seed() -> tuple[int, str]:
+    """(seed, where it came from): JAMRIG_BLIND_SEED if set, else a fresh seed that is not one of EXAMINED_SEEDS."""
+    env = os.environ.get(BLIND_SEED_ENV)
+    if env:
+        try:
+            return int(env), f"from {BLIND_SEED_ENV}"
+        except ValueError:
+            raise SystemExit(f"{BLIND_SEED_ENV}={env!r}: expected an integer seed") from None
+    return 1000 + secrets.randbelow(10**6), "fresh this run"
 
 
 def peak_figure() -> Figure:
@@ -53,11 +71,12 @@ def bench_figures(trials: int = 200) -> list[Figure]:
     out: list[Figure] = []
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        doc = reconcile_bench(trials, 7, Path(tmp), workers=2, generator="independent", progress=False)
+        seed, origin = blind_seed()
+        doc = reconcile_bench(trials, seed, Path(tmp), workers=2, generator="independent", progress=False)
         wall = time.perf_counter() - t0
         mirror = reconcile_bench(MIRROR_TRIALS, 7, Path(tmp) / "sim", workers=2, generator="sim", progress=False)
     s = doc["summary"]
-    note = f"independent generator, {trials} blind trials, seed 7"
+    note = f"independent generator, {trials} blind trials, seed {seed} ({origin})"
 
     def val(v: float | None) -> float:
         return float("nan") if v is None else float(v)
