@@ -5,6 +5,8 @@
 #include <avr/io.h>
 #include <string.h>
 
+#include "../protocol/messages_gen.h"
+
 namespace {
 uint8_t g_rx[jamrig::avr::kRxSize];
 uint8_t g_tx[jamrig::avr::kTxSize];
@@ -30,6 +32,8 @@ ISR(USART_RX_vect) {
 // three times). The byte-wide tail wraps at 256 by itself; the new tail is the pointer's low
 // byte less the buffer's, so no register beyond Z is needed for it.
 static_assert(jamrig::avr::kTxSize == 256, "the interrupt's tail wraps as a byte");
+static_assert(jamrig::avr::kRxSize >= jamrig::proto::kMaxCommandWire, "a whole command fits the receive ring");
+static_assert(jamrig::avr::kTxUsable >= 2 * jamrig::proto::kMaxWire, "a frame queues behind one going out");
 ISR(USART_UDRE_vect, ISR_NAKED) {
   __asm__ __volatile__(
       "push r24\n\t"

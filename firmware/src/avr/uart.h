@@ -9,10 +9,10 @@
 namespace jamrig {
 namespace avr {
 
-// Receive: the host waits for each reply, so one command frame (SET_CONFIG, the largest, is 44
-// bytes on the wire) and some slack. Transmit: 256 bytes indexed by a byte that wraps by itself
-// (the interrupt then needs no bound check), of which 255 hold data (the count is a byte too):
-// a whole SAMPLES frame (123 bytes) fits while 132 bytes are still going out.
+// Receive: the host waits for each reply, so one command frame (proto::kMaxCommandWire) and some
+// slack. Transmit: 256 bytes indexed by a byte that wraps by itself (the interrupt then needs no
+// bound check), of which 255 hold data (the count is a byte too): the largest frame
+// (proto::kMaxWire) fits while as many bytes again are still going out. uart.cpp checks both.
 constexpr uint8_t kRxSize = 64;
 constexpr uint16_t kTxSize = 256;
 constexpr uint8_t kTxUsable = uint8_t(kTxSize - 1);
