@@ -25,7 +25,7 @@ from jamrig_analysis.reconcile.align import align
 from jamrig_analysis.reconcile.candidates import candidate
 from jamrig_analysis.reconcile.diagnose import diagnose
 from jamrig_analysis.reconcile.fit import fit_model
-from jamrig_analysis.reconcile.locate import Signal, locate
+from jamrig_analysis.reconcile.locate import LOW_TAIL_Z, Signal, locate, low_tail_z
 from jamrig_analysis.reconcile.measure import build_context
 from jamrig_analysis.reconcile.select import _common_effect, evidence_z
 
@@ -316,16 +316,18 @@ def test_the_effect_every_equally_good_pair_shares_is_named_and_the_second_left_
 
 
 def test_an_ambiguity_about_more_than_the_second_effect_names_nothing():
-    def m(*families: str) -> SimpleNamespace:
-        return SimpleNamespace(families=families)
+    def m(*families: str, bic: float = 0.0) -> SimpleNamespace:
+        return SimpleNamespace(families=families, terms=families, bic=bic)
 
-    best, single = m("pressure_offset", "membrane_stretch"), m("pressure_offset")
+    best, single = m("pressure_offset", "membrane_stretch"), m("pressure_offset", bic=40.0)
     ranked = [(-10.0, best), (-9.0, m("pressure_offset", "rate_dependence")), (40.0, single), (45.0, m("wear"))]
-    assert _common_effect(best, [ranked[1][1]], ranked, base=60.0) == (40.0, single)
-    assert _common_effect(best, [ranked[1][1]], ranked, base=45.0) is None  # the shared effect alone gains < 10
+    assert _common_effect(best, [ranked[1][1]], ranked, 60.0, {}) == (40.0, single)
+    assert _common_effect(best, [ranked[1][1]], ranked, 45.0, {}) is None  # the shared effect alone gains < 10
+    # a score that gains only through a prior or sub-detection credit does not make the shared effect either
+    assert _common_effect(best, [ranked[1][1]], [(30.0, m("pressure_offset", bic=52.0))], 60.0, {}) is None
     assert _common_effect(best, [m("seal_suction", "membrane_stretch"), m("pressure_offset", "wear")], ranked,
-                          base=60.0) is None  # no effect common to every rival
-    assert _common_effect(best, [m("wear")], ranked, base=60.0) is None  # a single rival: not a second-effect doubt
+                          60.0, {}) is None  # no effect common to every rival
+    assert _common_effect(best, [m("wear")], ranked, 60.0, {}) is None  # a single rival: not a second-effect doubt
 
 
 def _trace(feature: str, z: float, direction: float) -> Signal:
@@ -351,3 +353,63 @@ def test_a_pull_driven_leak_below_the_trace_detection_level_is_not_taken_for_mem
     al = align(case.sim, case.real)
     dg = diagnose(al, locate(al))
     assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["pressure_leak"]
+
+
+def _spread(rng: np.random.Generator, sps: list[float], repeats: int,
+            slip: float = 0.0) -> tuple[pd.DataFrame, np.ndarray, np.ndarray]:
+    sp = np.repeat(np.asarray(sps), repeats)
+    model = 2.0 + 0.3 * sp
+    y = model * np.exp(0.2 * rng.standard_normal(sp.size))  # multiplicative scatter
+    if slip:
+        hit = rng.random(sp.size) < slip
+        y[hit] *= rng.uniform(0.1, 0.4, size=int(hit.sum()))  # those cycles let go early
+    return pd.DataFrame({"setpoint_kpa": sp}), y, model
+
+
+def test_cycles_that_slip_make_a_low_tail_that_scatter_alone_does_not():
+    rng = np.random.default_rng(3)
+    quiet = [low_tail_z(c, y, m) for c, y, m in (_spread(rng, [20.0, 40.0, 60.0, 80.0], 9) for _ in range(20))]
+    assert max(quiet) < 3.0 and np.median(quiet) < 1.0
+    six = [15.0, 30.0, 45.0, 60.0, 75.0, 90.0]
+    slipping = [low_tail_z(c, y, m) for c, y, m in (_spread(rng, six, 9, 0.25) for _ in range(10))]
+    assert np.median(slipping) >= LOW_TAIL_Z and min(slipping) > max(quiet)
+    c, y, m = _spread(rng, [20.0, 40.0], 3, 0.3)
+    assert low_tail_z(c, y, m) == 0.0  # three repeats carry no median split: not tested
+
+
+def test_slipping_cycles_are_not_given_to_the_effect_that_matches_their_mean():
+    # a blind case (independent generator): about a quarter of the cycles slip and keep 10-40 % of their grip, at
+    # every vacuum; the real lift is slower than the simulation's, so rate dependence alone matches the mean loss
+    case = independent_case(112, 839011)
+    assert case.truth == ["oov:intermittent_slip"]
+    al = align(case.sim, case.real)
+    dg = diagnose(al, locate(al))
+    assert dg.choice.verdict == "unexplained" and not dg.effects
+    assert any("hold far less than their repeats" in r for r in dg.choice.reasons), dg.choice.reasons
+
+
+def test_wear_competes_with_a_vacuum_shape_when_the_setpoints_ran_in_order():
+    # blind cases (independent generator): the bag wears with use and the setpoints ran in ascending blocks, so the
+    # within-setpoint run-order test sees only a block's stretch of the decline and the loss grows with vacuum
+    strong = independent_case(124, 11)
+    assert strong.truth == ["wear"] and "random" not in strong.shape
+    al = align(strong.sim, strong.real)
+    dg = diagnose(al, locate(al))
+    assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["wear"]
+    weak = independent_case(176, 11)  # a milder decline: wear and membrane stretch fit alike
+    assert weak.truth == ["wear"]
+    al = align(weak.sim, weak.real)
+    dg = diagnose(al, locate(al))
+    assert dg.choice.verdict == "insufficient_data"
+    assert any("random order" in n for n in dg.choice.needs), dg.choice.needs
+
+
+def test_a_prior_alone_does_not_make_an_effect():
+    # a blind case (independent generator) with no effect: the peak force is off at 3.6 sigma by chance and the
+    # real lift is slower; rate dependence gains 7 BIC on the force, the rate prior the rest
+    case = independent_case(67, 11)
+    assert case.truth == []
+    al = align(case.sim, case.real)
+    dg = diagnose(al, locate(al))
+    assert dg.choice.verdict != "named" and not dg.effects
+    assert any("improves the BIC by only" in r for r in dg.choice.reasons), dg.choice.reasons

@@ -9,13 +9,14 @@ from typing import Any
 import numpy as np
 
 from jamrig_analysis.reconcile.align import VENTED_KPA, Aligned
-from jamrig_analysis.reconcile.locate import Signal
+from jamrig_analysis.reconcile.locate import LOW_TAIL_Z, Signal, low_tail_z
 
 
 def describe(al: Aligned, signals: list[Signal], residual_n: np.ndarray, fits: dict[str, float],
              unexplained_traces: list[Signal]) -> dict[str, Any]:
     """The discrepancy in physical terms: where in vacuum, sign, additive or multiplicative, monotone or not,
-    dependence on run order or the previous cycle, and the trace features no family accounts for."""
+    dependence on run order or the previous cycle, cycles that hold far less than their repeats, and the trace
+    features no family accounts for."""
     c = al.cycles
     summary = signals[0]
     table = summary.per_setpoint
@@ -48,6 +49,7 @@ def describe(al: Aligned, signals: list[Signal], residual_n: np.ndarray, fits: d
     order = next((s for s in signals if s.feature == "peak_force_run_order"), None)
     history = next((s for s in signals if s.feature == "peak_force_history"), None)
     parity = next((s for s in signals if s.feature == "peak_force_alternation"), None)
+    slip_z = low_tail_z(c, c["peak_force_n"].to_numpy(), c["sim_force_n"].to_numpy())
     words = []
     if rng:
         words.append(f"{sign} of the holding force at {rng[0]:g}-{rng[1]:g} kPa")
@@ -61,6 +63,9 @@ def describe(al: Aligned, signals: list[Signal], residual_n: np.ndarray, fits: d
         words.append(f"depends on the previous cycle's vacuum ({history.significance:.1f} sigma)")
     if parity is not None and parity.detected:
         words.append(f"alternates between every other cycle in run order ({parity.significance:.1f} sigma)")
+    if slip_z >= LOW_TAIL_Z:
+        words.append(f"some cycles hold far less than their repeats at the same vacuum ({slip_z:.1f} sigma): they "
+                     "slip and let go early")
     for s in unexplained_traces:
         words.append(f"trace feature {s.feature} (phase {s.phase}) differs, {s.significance:.1f} sigma")
     return {
@@ -72,6 +77,7 @@ def describe(al: Aligned, signals: list[Signal], residual_n: np.ndarray, fits: d
         "run_order_sigma": float(order.significance) if order is not None else None,
         "history_sigma": float(history.significance) if history is not None else None,
         "alternation_sigma": float(parity.significance) if parity is not None else None,
+        "low_tail_sigma": slip_z,
         "trace_features": [s.feature for s in unexplained_traces],
         "per_setpoint": [
             {"setpoint_kpa": float(a), "mean_residual_n": float(b), "z": float(cz)}

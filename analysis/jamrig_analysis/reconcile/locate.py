@@ -29,9 +29,10 @@ CYCLE_FEATURES: dict[str, str] = {
 # feature -> (signal name, phase, absolute reference when the sim has no traces, resolution floor)
 TRACE_FEATURES: dict[str, tuple[str, int, float | None, float]] = {
     "pressure_drop_kpa": ("pressure_kpa", 6, 0.0, 0.05),
-    "vented_pressure_kpa": ("pressure_kpa", 2, 0.0, 0.05),
-    "pre_force_slope_n_per_s": ("force_n", 3, 0.0, 2e-4),
-    "post_release_force_n": ("force_n", 6, 0.0, 2e-3),
+    # read with the bag vented or free, so no grip scatters them: the floor is the dithered reading's resolution
+    "vented_pressure_kpa": ("pressure_kpa", 2, 0.0, 0.005),
+    "pre_force_slope_n_per_s": ("force_n", 3, 0.0, 2e-5),
+    "post_release_force_n": ("force_n", 6, 0.0, 2e-4),
     "grip_stiffness_n_per_mm": ("force_n", 6, None, 0.03),  # ~1 % of a grip: slope resolution at 50 Hz
     "chord_stiffness_n_per_mm": ("force_n", 6, None, 0.03),  # force gained / travel between two common gains
     "release_displacement_mm": ("position_mm", 6, None, 0.01),
@@ -341,6 +342,44 @@ def alternation_z(cycles: pd.DataFrame, residual: np.ndarray) -> float:
     back-and-forth in the drive), within setpoints. Where run order follows the repeats, a per-repeat effect
     aliases with it."""
     return within_setpoint_z(cycles, residual, run_parity(cycles["run_index"].to_numpy()))[0]
+
+
+LOW_TAIL_Z = 4.0  # cycles that slip: a low tail this significant after a model is structure it leaves
+LOW_TAIL_DRAWS = 4000
+LOW_TAIL_MIN_CYCLES = 4
+
+
+def low_tail_z(cycles: pd.DataFrame, observed_n: np.ndarray, model_n: np.ndarray) -> float:
+    """Significance (in sigma, one-sided) that some gripping cycles hold far less than their repeats: within each
+    setpoint, the log holding force relative to the model spreads further below its median than above it.
+
+    Holding-force scatter is multiplicative (friction), so on a log scale it is symmetric whatever the model
+    explains; cycles that slip and let go early pull the lower half out. The statistic is the log ratio of the
+    pooled squared deviations below and above each setpoint's median, standardised by its distribution under
+    Gaussian scatter with the same group sizes (drawn with a fixed seed). Setpoints with fewer than
+    LOW_TAIL_MIN_CYCLES gripping cycles carry no median split and are left out; 0 when fewer than two remain."""
+    sp = cycles["setpoint_kpa"].to_numpy(dtype=np.float64)
+    y = np.asarray(observed_n, dtype=np.float64)
+    m = np.asarray(model_n, dtype=np.float64)
+    ok = (sp > VENTED_KPA) & (y > 0) & (m > 0)
+    df = pd.DataFrame({"sp": sp[ok], "r": np.log(y[ok] / m[ok])})
+    groups = [g.to_numpy() for _, g in df.groupby("sp")["r"] if g.size >= LOW_TAIL_MIN_CYCLES]
+    if len(groups) < 2:
+        return 0.0
+
+    def log_ratio(gs: list[np.ndarray]) -> np.ndarray:
+        below = np.zeros(gs[0].shape[:-1])
+        above = np.zeros(gs[0].shape[:-1])
+        for g in gs:
+            d = g - np.median(g, axis=-1, keepdims=True)
+            below = below + np.sum(np.where(d < 0, d * d, 0.0), axis=-1)
+            above = above + np.sum(np.where(d > 0, d * d, 0.0), axis=-1)
+        return np.log((below + 1e-300) / (above + 1e-300))
+
+    stat = float(log_ratio(groups))
+    rng = np.random.default_rng(0)
+    null = log_ratio([rng.standard_normal((LOW_TAIL_DRAWS, g.size)) for g in groups])
+    return float(max((stat - float(np.mean(null))) / float(np.std(null)), 0.0))
 
 
 def cycle_signals(al: Aligned, residual: np.ndarray | None = None) -> list[Signal]:

@@ -3,14 +3,16 @@
 Score of a model = BIC of the peak forces (chi-square + effective df x ln n) - the chi-square of the trace
 signals it explains (each trace feature at >= EVIDENCE_CREDIT_Z a family shows, z^2 capped; those any change of
 the grip moves only when detected) - a prior for rate dependence when
-the lift speeds differ + PAIR_PENALTY per effect beyond the first. The best-scoring model is named when it gains
->= BIC_MIN_GAIN over the simulation as is, predicts held-out setpoints and repeats at least as well, and leaves no
-structured residual; a model that leaves structure but explains most of the mismatch is named with that caveat
+the lift speeds differ + PAIR_PENALTY per effect beyond the first. The best-scoring model is named when its
+detection score (BIC with only the detected trace evidence, no prior) gains >= BIC_MIN_GAIN over the simulation as
+is, it predicts held-out setpoints and repeats at least as well, and leaves no structured residual (no slipping
+cycles among them); a model that leaves structure but explains most of the mismatch is named with that caveat
 (its structure located). When pairs fit equally well (within BIC_AMBIGUOUS) and all share one effect, that
 effect is named alone (it must still gain BIC_MIN_GAIN and cross-validate), with the caveat that a second effect
 is needed but not identified, and the rest goes to the labelled non-parametric discrepancy. Otherwise the verdict
 is `unexplained` (a reference shape that fits as well as any family, rival models that share no effect, or
-nothing that fits) or, without enough data to test, `insufficient_data`.
+nothing that fits) or, without enough data to test or with wear and a vacuum shape confounded by the run order,
+`insufficient_data`.
 """
 
 from __future__ import annotations
@@ -26,12 +28,14 @@ from jamrig_analysis.reconcile.candidates import CANDIDATES, REFERENCES, Family
 from jamrig_analysis.reconcile.context import ModelContext
 from jamrig_analysis.reconcile.fit import ModelFit, cross_validate, fit_model, predict
 from jamrig_analysis.reconcile.locate import (
+    LOW_TAIL_Z,
     TRACE_ALPHA_Z,
     Signal,
     alternation_z,
     cycle_signals,
     detection_limit,
     lack_of_fit_z,
+    low_tail_z,
     p_to_z,
     serial_z,
     summary_signal,
@@ -55,6 +59,7 @@ EVIDENCE_CREDIT_Z = 3.0
 GRIP_MOVED_FEATURES = frozenset({"grip_stiffness_n_per_mm", "chord_stiffness_n_per_mm", "saturated_peaks",
                                  "peak_plateau_fraction"})
 RATE_PRIOR = 6.0
+ORDER_CONFOUNDED_RHO = 0.8  # run order this correlated with vacuum confounds wear with a vacuum shape
 POOL = 3  # pairs are also tried among the next best singles up to this rank
 SHAPED = ("membrane_stretch", "jamming_threshold")
 POWER_SHARE = 0.5  # `none` needs the power to see a change of this share of the grip at some setpoint
@@ -143,7 +148,8 @@ def signature_z(fam: Family, signals: list[Signal]) -> float:
 
 
 def score(fit: ModelFit, fams: dict[str, FamilyFit], ctx: ModelContext) -> float:
-    """BIC minus the explained trace evidence, with the rate prior and the per-effect penalty."""
+    """BIC minus the explained trace evidence, with the rate prior and the per-effect penalty: the choice among
+    models of a detected mismatch."""
     s = fit.bic + PAIR_PENALTY * max(len(fit.terms) - 1, 0)
     for name in set(fit.families):
         ff = fams.get(name)
@@ -151,6 +157,18 @@ def score(fit: ModelFit, fams: dict[str, FamilyFit], ctx: ModelContext) -> float
             s -= min(ff.credit_z, EVIDENCE_Z_CAP) ** 2
         if name == "rate_dependence" and ctx.lift_speed_z >= 5.0:
             s -= RATE_PRIOR  # the lift speeds differ: a force that depends on speed is expected (alone or in a pair)
+    return s
+
+
+def detection_score(fit: ModelFit, fams: dict[str, FamilyFit]) -> float:
+    """The score that decides whether a model explains anything at all: BIC minus only the detected trace
+    evidence, with the per-effect penalty and no prior (the choice's credit and prior rank models, they do not
+    make an effect)."""
+    s = fit.bic + PAIR_PENALTY * max(len(fit.terms) - 1, 0)
+    for name in set(fit.families):
+        ff = fams.get(name)
+        if ff is not None:
+            s -= min(ff.evidence_z, EVIDENCE_Z_CAP) ** 2
     return s
 
 
@@ -177,6 +195,22 @@ def trend_z(al: Aligned, resid: np.ndarray, sigma: np.ndarray) -> float:
     return max(rank, within)
 
 
+def order_rank_correlation(ctx: ModelContext) -> float:
+    """Rank correlation of the gripping cycles' run order with their vacuum (0 when it cannot be computed)."""
+    g = ctx.gripping
+    if int(g.sum()) < 4 or np.ptp(ctx.pressure_kpa[g]) == 0:
+        return 0.0
+    rho = spearmanr(ctx.run_index[g], ctx.pressure_kpa[g])[0]
+    return float(rho) if np.isfinite(rho) else 0.0
+
+
+def order_follows_vacuum(ctx: ModelContext) -> bool:
+    """The setpoints ran in (nearly) monotone order, one block after another: a change with use is then also a
+    change with vacuum, and the within-setpoint run-order test sees only each block's short stretch of it. Wear is
+    fitted without its run-order signature there, to compete with the vacuum-shaped families on the force."""
+    return abs(order_rank_correlation(ctx)) >= ORDER_CONFOUNDED_RHO
+
+
 def fit_families(ctx: ModelContext, y: np.ndarray, sigma: np.ndarray, signals: list[Signal]) -> dict[str, FamilyFit]:
     """Every usable form of every family (and of the reference shapes)."""
     available = {s.feature for s in signals}
@@ -186,7 +220,8 @@ def fit_families(ctx: ModelContext, y: np.ndarray, sigma: np.ndarray, signals: l
         out[fam.name] = ff
         why = fam.unusable_reason(ctx)
         if why is None and fam.requires_signal and not any(
-                s.detected for s in signals if s.feature in fam.requires_signal):
+                s.detected for s in signals if s.feature in fam.requires_signal) and not (
+                "peak_force_run_order" in fam.requires_signal and order_follows_vacuum(ctx)):
             why = f"its cycle-level signature ({' or '.join(fam.requires_signal)}) is not detected"
         if why is None and fam.evidence_required and ctx.has_real_traces and ff.evidence_z == 0.0:
             shown = [e for e in fam.evidence if e in available]
@@ -327,7 +362,7 @@ def underpowered(al: Aligned) -> list[str]:
 
 
 def _common_effect(best: ModelFit, rivals: list[ModelFit], ranked: list[tuple[float, ModelFit]],
-                   base: float) -> tuple[float, ModelFit] | None:
+                   base: float, fams: dict[str, FamilyFit]) -> tuple[float, ModelFit] | None:
     """(score, model) of the one effect that the best pair and every pair as good as it share, where that effect
     alone still improves on the simulation by BIC_MIN_GAIN; None when the ambiguity is about more than the
     second effect."""
@@ -337,7 +372,7 @@ def _common_effect(best: ModelFit, rivals: list[ModelFit], ranked: list[tuple[fl
     if len(shared) != 1:
         return None
     singles = [(s, m) for s, m in ranked if tuple(m.families) == tuple(shared)]
-    if not singles or base - singles[0][0] < BIC_MIN_GAIN:
+    if not singles or base - detection_score(singles[0][1], fams) < BIC_MIN_GAIN:
         return None
     return singles[0]
 
@@ -392,9 +427,11 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
     gain = base - best_score
     choice.model = best
     ok = True
-    if gain < BIC_MIN_GAIN:
+    found = base - detection_score(best, fams)
+    if found < BIC_MIN_GAIN:
         ok = False
-        choice.reasons.append(f"best model {best.label} improves the score by only {gain:.1f} (< {BIC_MIN_GAIN:g})")
+        choice.reasons.append(f"best model {best.label} improves the BIC by only {found:.1f} (< {BIC_MIN_GAIN:g}) "
+                              "with its detected trace evidence")
     refs = [fams[r.name].best for r in REFERENCES if fams[r.name].best is not None]
     ref_best = min(refs, key=lambda f: f.bic) if refs else None
     if ok and ref_best is not None and ref_best.bic + BIC_AMBIGUOUS < best_score:
@@ -428,18 +465,29 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
         choice.reasons.append(f"after {best.label} every other cycle in run order still holds differently "
                               f"({alternation:.1f} sigma): two bags or load cells used in turn, or a back-and-forth "
                               "in the rig, not in the list")
+    # a saturating load cell flattens the top of each setpoint's spread instead: not tested there
+    slip = low_tail_z(al.cycles, y, best.prediction) if "load_cell_saturation" not in best.families else 0.0
+    if ok and slip >= LOW_TAIL_Z:
+        ok = False
+        choice.reasons.append(f"after {best.label} some cycles at each setpoint still hold far less than their "
+                              f"repeats ({slip:.1f} sigma, the spread below the median against the spread above): "
+                              "cycles that slip and let go early, not in the list")
     choice.trend_z = trend_z(al, y - best.prediction, sigma)
     structured = choice.structure_z >= STRUCTURE_Z or choice.trend_z >= TREND_Z
     rivals = [(s2, m2) for s2, m2 in ranked[1:] if s2 - best_score < BIC_AMBIGUOUS
               and not (set(m2.families) <= set(best.families) or set(best.families) <= set(m2.families))]
     if ok and rivals:
         rival_models = [m for _, m in rivals]
-        common = _common_effect(best, rival_models, ranked, base)
+        common = _common_effect(best, rival_models, ranked, base, fams)
         if common is None:
             ok = False
             s2, m2 = rivals[0]
             choice.reasons.append(f"data cannot tell {best.label} from {m2.label} (delta score "
                                   f"{s2 - best_score:.1f})")
+            if "wear" in set(best.families) ^ set(m2.families) and order_follows_vacuum(ctx):
+                choice.needs.append(
+                    f"the setpoints run in random order (run order follows vacuum here, rank correlation "
+                    f"{order_rank_correlation(ctx):.2f}): wear with use and a change with vacuum look alike")
         else:
             s1, single = common
             (name,) = single.families
@@ -477,8 +525,9 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
             f"{best.label} improves the score by {gain:.1f} over the simulation as is (BIC {base:.1f} -> "
             f"{best.bic:.1f}, {best.df:.1f} effective parameters), CV RMSE {best.cv_rmse_n:.3g} N vs "
             f"{none_fit.cv_rmse_n:.3g} N")
-    elif thin:
+    elif thin or choice.needs:
         choice.verdict = "insufficient_data"
+        thin = [*thin, *choice.needs]
         choice.needs = thin
         choice.reasons.append("a mismatch is detected but the data cannot support a diagnosis: needs "
                               + "; ".join(thin))
