@@ -27,7 +27,7 @@ from jamrig_analysis.reconcile.diagnose import diagnose
 from jamrig_analysis.reconcile.fit import fit_model
 from jamrig_analysis.reconcile.locate import LOW_TAIL_Z, Signal, locate, low_tail_z
 from jamrig_analysis.reconcile.measure import build_context
-from jamrig_analysis.reconcile.select import _common_effect, evidence_z
+from jamrig_analysis.reconcile.select import _common_effect, evidence_z, monotone_violation_chi2
 
 
 def reconcile_data(sim, real, out) -> Report:
@@ -413,3 +413,47 @@ def test_a_prior_alone_does_not_make_an_effect():
     dg = diagnose(al, locate(al))
     assert dg.choice.verdict != "named" and not dg.effects
     assert any("improves the BIC by only" in r for r in dg.choice.reasons), dg.choice.reasons
+
+
+def test_a_gauge_offset_of_tens_of_pascals_is_read_off_the_vented_traces():
+    # a blind case (independent generator): the gauge reads 0.045 kPa low at every cycle, vented included; the
+    # vented reading's own scatter, not a floor at the grip's, decides
+    case = independent_case(11, 11)
+    assert case.truth == ["pressure_offset"] and abs(case.params["pressure_offset.offset_kpa"]) < 0.05
+    al = align(case.sim, case.real)
+    sig = locate(al)
+    vented = next(s for s in sig if s.feature == "vented_pressure_kpa")
+    assert vented.detected and vented.direction < 0
+    dg = diagnose(al, sig)
+    assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["pressure_offset"]
+
+
+def _aligned_ratio(ratios: dict[float, list[float]]) -> SimpleNamespace:
+    rows = [(sp, 10.0 + sp, r * (10.0 + sp)) for sp, rs in ratios.items() for r in rs]
+    cycles = pd.DataFrame(rows, columns=["setpoint_kpa", "sim_force_n", "peak_force_n"])
+    return SimpleNamespace(cycles=cycles, curve=SimpleNamespace(no_grip_n=0.0))
+
+
+def test_a_dip_in_a_band_of_vacuum_contradicts_both_monotone_shapes():
+    rng = np.random.default_rng(5)
+
+    def noisy(level: float) -> list[float]:
+        return list(level + 0.05 * rng.standard_normal(6))
+
+    rising = _aligned_ratio({10.0: noisy(0.1), 30.0: noisy(0.6), 50.0: noisy(1.0), 70.0: noisy(1.0)})
+    assert monotone_violation_chi2(rising, increasing=True) < 5.0  # a threshold's shape
+    assert monotone_violation_chi2(rising, increasing=False) > 25.0  # not a stretch's
+    dip = _aligned_ratio({10.0: noisy(1.0), 30.0: noisy(0.2), 50.0: noisy(1.0), 70.0: noisy(1.0)})
+    assert monotone_violation_chi2(dip, increasing=True) > 25.0
+    assert monotone_violation_chi2(dip, increasing=False) > 25.0
+
+
+def test_grip_lost_in_one_band_of_vacuum_is_not_taken_for_a_jamming_threshold():
+    # a blind case (independent generator): 80 % of the grip lost in a band around 29 kPa, full grip below and
+    # above it; a threshold fitted at 30 kPa explained 96 % of the mismatch
+    case = independent_case(152, 839011)
+    assert case.truth == ["oov:mid_band"]
+    al = align(case.sim, case.real)
+    dg = diagnose(al, locate(al))
+    assert dg.choice.verdict == "unexplained" and not dg.effects
+    assert "falls with vacuum" in (dg.choice.families["jamming_threshold"].excluded or "")

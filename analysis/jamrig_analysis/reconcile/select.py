@@ -21,6 +21,8 @@ import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
+import pandas as pd
+from scipy.optimize import isotonic_regression
 from scipy.stats import spearmanr
 
 from jamrig_analysis.reconcile.align import VENTED_KPA, Aligned
@@ -62,6 +64,7 @@ RATE_PRIOR = 6.0
 ORDER_CONFOUNDED_RHO = 0.8  # run order this correlated with vacuum confounds wear with a vacuum shape
 POOL = 3  # pairs are also tried among the next best singles up to this rank
 SHAPED = ("membrane_stretch", "jamming_threshold")
+MONOTONE_VIOLATION_CHI2 = 25.0  # a shaped family's direction in vacuum contradicted at 5 sigma
 POWER_SHARE = 0.5  # `none` needs the power to see a change of this share of the grip at some setpoint
 UNJAMMED_RATIO = 0.6  # at the lowest gripping setpoint a threshold leaves at most this share of the grip
 
@@ -241,6 +244,44 @@ def fit_families(ctx: ModelContext, y: np.ndarray, sigma: np.ndarray, signals: l
     return out
 
 
+def monotone_violation_chi2(al: Aligned, increasing: bool) -> float:
+    """How far the recording's grip ratio (peak force over the simulation's, both above the no-grip level, mean
+    per gripping setpoint) departs from any curve monotone in vacuum in that direction: the weighted chi-square
+    to its isotonic regression (scipy), each setpoint weighted by its standard error (its own repeat scatter,
+    at least half the pooled one). 0 with fewer than three setpoints of two cycles."""
+    c = al.cycles
+    grip = (c["sim_force_n"] - al.curve.no_grip_n).to_numpy(dtype=np.float64)
+    ok = (c["setpoint_kpa"].to_numpy() > VENTED_KPA) & (grip > 0)
+    d = pd.DataFrame({"sp": c["setpoint_kpa"].to_numpy()[ok],
+                      "r": (c["peak_force_n"].to_numpy()[ok] - al.curve.no_grip_n) / grip[ok]})
+    g = d.groupby("sp")["r"].agg(["mean", "std", "count"])
+    g = g[g["count"] >= 2]
+    if len(g) < 3:
+        return 0.0
+    pooled = float(np.sqrt(np.nanmean(g["std"].to_numpy() ** 2)))
+    if not np.isfinite(pooled) or pooled <= 0:
+        return 0.0
+    se = np.maximum(g["std"].fillna(pooled).to_numpy(), 0.5 * pooled) / np.sqrt(g["count"].to_numpy())
+    w = 1.0 / se**2
+    m = g["mean"].to_numpy()
+    iso = isotonic_regression(m, weights=w, increasing=increasing).x
+    return float(np.sum(w * (m - iso) ** 2))
+
+
+def direction_contradicted(ff: FamilyFit, al: Aligned) -> str | None:
+    """Why a shaped family cannot be part of any explanation: the recording's grip ratio rises with vacuum where
+    stretch only lets it fall, or falls where a threshold only lets it rise (a dip in a band of vacuum is neither);
+    None when it does not."""
+    if ff.family.name not in SHAPED:
+        return None
+    rising = ff.family.name == "jamming_threshold"
+    violation = monotone_violation_chi2(al, increasing=rising)
+    if violation < MONOTONE_VIOLATION_CHI2:
+        return None
+    return (f"the recording's grip ratio {'falls' if rising else 'rises'} with vacuum where this effect only lets it "
+            f"{'rise' if rising else 'fall'} (chi-square {violation:.0f} to the nearest monotone curve)")
+
+
 def _signature_ok(ff: FamilyFit, fams: dict[str, FamilyFit], ctx: ModelContext) -> str | None:
     """A shaped family (falling or rising with vacuum) must beat a uniform gain: else its shape is not there.
     A jamming threshold must also leave (nearly) no grip at some gripping setpoint: below the threshold."""
@@ -383,6 +424,8 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
     none_fit = fit_model((), ctx, y, sigma)
     fams = fit_families(ctx, y, sigma, signals)
     for ff in fams.values():
+        if ff.excluded is None:
+            ff.excluded = direction_contradicted(ff, al)
         ff.signature_failed = _signature_ok(ff, fams, ctx)
     detected = [s for s in signals if s.detected]
     if not any(s.force_level for s in detected):

@@ -16,10 +16,10 @@ from jamrig.protocol import messages as m
 SETPOINTS_KPA = (0.0, 10.0, 20.0, 30.0, 40.0, 55.0, 70.0, 85.0)
 MIRROR_TRIALS = 40  # the simulated rig's generator takes ~3 s a case
 # The blind generator's seed: a fresh one every run, so that the figures are measured on cases no rule of
-# reconcile was examined on (rules examined on the failures of one fixed seed fit that seed; seeds 7 and 11 were).
+# reconcile was examined on (rules examined on the failures of one fixed seed fit that seed; EXAMINED_SEEDS were).
 # Set it to reproduce a run: the seed is in each figure's note.
 BLIND_SEED_ENV = "JAMRIG_BLIND_SEED"
-EXAMINED_SEEDS = (7, 11)
+EXAMINED_SEEDS = (7, 11, 839011)
 
 
 def blind_seed() -> tuple[int, str]:
@@ -30,7 +30,9 @@ def blind_seed() -> tuple[int, str]:
             return int(env), f"from {BLIND_SEED_ENV}"
         except ValueError:
             raise SystemExit(f"{BLIND_SEED_ENV}={env!r}: expected an integer seed") from None
-    return 1000 + secrets.randbelow(10**6), "fresh this run"
+    while (seed := 1000 + secrets.randbelow(10**6)) in EXAMINED_SEEDS:
+        pass
+    return seed, "fresh this run"
 
 
 def peak_figure() -> Figure:
