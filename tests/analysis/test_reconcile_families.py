@@ -336,9 +336,10 @@ def _trace(feature: str, z: float, direction: float) -> Signal:
 
 def test_a_trace_signal_below_detection_still_counts_for_the_family_that_predicts_it():
     leak, compliance = candidate("pressure_leak"), candidate("frame_compliance")
-    drop = [_trace("pressure_drop_kpa", 4.0, 1.0)]
+    drop = [_trace("pressure_drop_kpa", 3.5, 1.0)]
     assert evidence_z(leak, drop) == 0.0  # below the detection level: not evidence that it is there ...
-    assert evidence_z(leak, drop, credit=True) == 4.0  # ... but likelihood for it among models of a mismatch
+    assert evidence_z(leak, drop, credit=True) == 3.5  # ... but likelihood for it among models of a mismatch
+    assert evidence_z(leak, [_trace("pressure_drop_kpa", 4.2, 1.0)]) == 4.2  # read against zero: 4 sigma detects
     assert evidence_z(leak, [_trace("pressure_drop_kpa", 2.5, 1.0)], credit=True) == 0.0
     # a stiffness moves with any change of the grip: it counts only when detected
     assert evidence_z(compliance, [_trace("chord_stiffness_n_per_mm", 4.0, -1.0)], credit=True) == 0.0
@@ -457,3 +458,18 @@ def test_grip_lost_in_one_band_of_vacuum_is_not_taken_for_a_jamming_threshold():
     dg = diagnose(al, locate(al))
     assert dg.choice.verdict == "unexplained" and not dg.effects
     assert "falls with vacuum" in (dg.choice.families["jamming_threshold"].excluded or "")
+
+
+def test_a_small_overshoot_in_phase_5_is_read_at_the_level_of_a_zero_referenced_feature():
+    # a blind case (independent generator): the pump overshoots the hold by 0.4 kPa and the grains jam denser; the
+    # phase-5 overshoot is at 4 sigma, the peak force does not differ
+    case = independent_case(28, 11)
+    assert case.truth == ["vacuum_overshoot"]
+    al = align(case.sim, case.real)
+    sig = locate(al)
+    over = next(s for s in sig if s.feature == "overshoot_kpa")
+    assert 4.0 <= over.significance < 5.0 and over.detected
+    stiff = Signal("grip_stiffness_n_per_mm", "force_n", over.significance, None, 6, None, "", pd.DataFrame())
+    assert not stiff.detected  # a feature any change of the grip moves keeps the 5 sigma level
+    dg = diagnose(al, sig)
+    assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["vacuum_overshoot"]

@@ -15,6 +15,12 @@ Z_CAP = 40.0
 POINT_Z = 3.0
 SUMMARY_ALPHA_Z = 3.0
 TRACE_ALPHA_Z = 5.0
+# features read against a physical zero that no grip moves (the vacuum lost in the lift, the vented reading, the
+# load cell before contact and after the release, the phase-5 overshoot): a lower level, the false-alarm budget
+# they need being small
+ZERO_REFERENCED_ALPHA_Z = 4.0
+ZERO_REFERENCED = frozenset({"pressure_drop_kpa", "vented_pressure_kpa", "pre_force_slope_n_per_s",
+                             "post_release_force_n", "overshoot_kpa"})
 CYCLE_ALPHA_Z = 3.5
 # shares of the peak-force false-alarm budget (pooled: the lack-of-fit test with the pooled scatter model)
 LOOK_WEIGHTS = {"omnibus": 0.15, "pooled": 0.15, "gp": 0.2, "gain": 0.35, "trend": 0.15}
@@ -47,6 +53,15 @@ LOG_FLOOR = 0.01
 INFORMATIONAL = frozenset({"lift_speed_mm_s", "release_displacement_mm"})
 
 
+def detection_level(feature: str) -> float:
+    """The significance (sigma) at which a feature's difference counts as detected."""
+    if feature == "peak_force_n":
+        return SUMMARY_ALPHA_Z
+    if feature in CYCLE_FEATURES:
+        return CYCLE_ALPHA_Z
+    return ZERO_REFERENCED_ALPHA_Z if feature in ZERO_REFERENCED else TRACE_ALPHA_Z
+
+
 @dataclass
 class Signal:
     """One located difference between simulation and recording."""
@@ -66,9 +81,7 @@ class Signal:
         """Significant at this signal's threshold (operating conditions never count as a mismatch)."""
         if self.feature in INFORMATIONAL:
             return False
-        if self.feature in CYCLE_FEATURES:
-            return self.significance >= CYCLE_ALPHA_Z
-        return self.significance >= (SUMMARY_ALPHA_Z if self.feature == "peak_force_n" else TRACE_ALPHA_Z)
+        return self.significance >= detection_level(self.feature)
 
     @property
     def force_level(self) -> bool:

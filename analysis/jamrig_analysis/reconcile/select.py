@@ -31,10 +31,10 @@ from jamrig_analysis.reconcile.context import ModelContext
 from jamrig_analysis.reconcile.fit import ModelFit, cross_validate, fit_model, predict
 from jamrig_analysis.reconcile.locate import (
     LOW_TAIL_Z,
-    TRACE_ALPHA_Z,
     Signal,
     alternation_z,
     cycle_signals,
+    detection_level,
     detection_limit,
     lack_of_fit_z,
     low_tail_z,
@@ -131,9 +131,9 @@ def evidence_z(fam: Family, signals: list[Signal], credit: bool = False) -> floa
             return s.detected
         return s.significance >= EVIDENCE_CREDIT_Z
 
-    level = EVIDENCE_CREDIT_Z if credit else TRACE_ALPHA_Z
     shown = [s for s in signals if s.feature in fam.evidence
              and (fam.evidence_sign == 0.0 or s.direction == fam.evidence_sign)]
+    level = EVIDENCE_CREDIT_Z if credit else max((detection_level(s.feature) for s in shown), default=0.0)
     zs = [s.significance for s in shown if counts(s)]
     best = float(max(zs)) if zs else 0.0
     if len(shown) > 1 and len({s.phase for s in shown}) == len(shown):
