@@ -302,13 +302,19 @@ def test_effective_degrees_of_freedom_count_what_the_data_resolve():
     assert shaped["monotone"].chi2 < shaped["exponential"].chi2  # a flexible member fits at least as close
 
 
+def _blind(index: int, seed: int) -> tuple:
+    """A case of the independent generator, its located signals and its diagnosis."""
+    case = independent_case(index, seed)
+    al = align(case.sim, case.real)
+    sig = locate(al)
+    return case, sig, diagnose(al, sig)
+
+
 def test_the_effect_every_equally_good_pair_shares_is_named_and_the_second_left_open():
     # a blind case (independent generator): a 0.22 kPa gauge offset, plus a soft load-cell saturation far too weak
     # to identify (delta chi2 ~13); offset + stretch and offset + rate dependence fit equally well
-    case = independent_case(193, 7)
+    case, _, dg = _blind(193, 7)
     assert case.truth == ["pressure_offset", "load_cell_saturation"]
-    al = align(case.sim, case.real)
-    dg = diagnose(al, locate(al))
     assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["pressure_offset"]
     (caveat,) = [c for c in dg.choice.caveats if "second effect" in c]
     assert "cannot tell membrane_stretch from rate_dependence" in caveat
@@ -349,10 +355,8 @@ def test_a_trace_signal_below_detection_still_counts_for_the_family_that_predict
 def test_a_pull_driven_leak_below_the_trace_detection_level_is_not_taken_for_membrane_stretch():
     # a blind case (independent generator): the bag leaks in proportion to the pull; its phase-6 vacuum drop is at
     # 4.7 sigma, under the 5 sigma detection level, and stretch fits the force alone about as well
-    case = independent_case(115, 11)
+    case, _, dg = _blind(115, 11)
     assert case.truth == ["pressure_leak"] and case.forms == ["pressure_leak:tension"]
-    al = align(case.sim, case.real)
-    dg = diagnose(al, locate(al))
     assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["pressure_leak"]
 
 
@@ -381,10 +385,8 @@ def test_cycles_that_slip_make_a_low_tail_that_scatter_alone_does_not():
 def test_slipping_cycles_are_not_given_to_the_effect_that_matches_their_mean():
     # a blind case (independent generator): about a quarter of the cycles slip and keep 10-40 % of their grip, at
     # every vacuum; the real lift is slower than the simulation's, so rate dependence alone matches the mean loss
-    case = independent_case(112, 839011)
+    case, _, dg = _blind(112, 839011)
     assert case.truth == ["oov:intermittent_slip"]
-    al = align(case.sim, case.real)
-    dg = diagnose(al, locate(al))
     assert dg.choice.verdict == "unexplained" and not dg.effects
     assert any("hold far less than their repeats" in r for r in dg.choice.reasons), dg.choice.reasons
 
@@ -392,15 +394,11 @@ def test_slipping_cycles_are_not_given_to_the_effect_that_matches_their_mean():
 def test_wear_competes_with_a_vacuum_shape_when_the_setpoints_ran_in_order():
     # blind cases (independent generator): the bag wears with use and the setpoints ran in ascending blocks, so the
     # within-setpoint run-order test sees only a block's stretch of the decline and the loss grows with vacuum
-    strong = independent_case(124, 11)
+    strong, _, dg = _blind(124, 11)
     assert strong.truth == ["wear"] and "random" not in strong.shape
-    al = align(strong.sim, strong.real)
-    dg = diagnose(al, locate(al))
     assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["wear"]
-    weak = independent_case(176, 11)  # a milder decline: wear and membrane stretch fit alike
+    weak, _, dg = _blind(176, 11)  # a milder decline: wear and membrane stretch fit alike
     assert weak.truth == ["wear"]
-    al = align(weak.sim, weak.real)
-    dg = diagnose(al, locate(al))
     assert dg.choice.verdict == "insufficient_data"
     assert any("random order" in n for n in dg.choice.needs), dg.choice.needs
 
@@ -408,10 +406,8 @@ def test_wear_competes_with_a_vacuum_shape_when_the_setpoints_ran_in_order():
 def test_a_prior_alone_does_not_make_an_effect():
     # a blind case (independent generator) with no effect: the peak force is off at 3.6 sigma by chance and the
     # real lift is slower; rate dependence gains 7 BIC on the force, the rate prior the rest
-    case = independent_case(67, 11)
+    case, _, dg = _blind(67, 11)
     assert case.truth == []
-    al = align(case.sim, case.real)
-    dg = diagnose(al, locate(al))
     assert dg.choice.verdict != "named" and not dg.effects
     assert any("improves the BIC by only" in r for r in dg.choice.reasons), dg.choice.reasons
 
@@ -419,13 +415,10 @@ def test_a_prior_alone_does_not_make_an_effect():
 def test_a_gauge_offset_of_tens_of_pascals_is_read_off_the_vented_traces():
     # a blind case (independent generator): the gauge reads 0.045 kPa low at every cycle, vented included; the
     # vented reading's own scatter, not a floor at the grip's, decides
-    case = independent_case(11, 11)
+    case, sig, dg = _blind(11, 11)
     assert case.truth == ["pressure_offset"] and abs(case.params["pressure_offset.offset_kpa"]) < 0.05
-    al = align(case.sim, case.real)
-    sig = locate(al)
     vented = next(s for s in sig if s.feature == "vented_pressure_kpa")
     assert vented.detected and vented.direction < 0
-    dg = diagnose(al, sig)
     assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["pressure_offset"]
 
 
@@ -452,10 +445,8 @@ def test_a_dip_in_a_band_of_vacuum_contradicts_both_monotone_shapes():
 def test_grip_lost_in_one_band_of_vacuum_is_not_taken_for_a_jamming_threshold():
     # a blind case (independent generator): 80 % of the grip lost in a band around 29 kPa, full grip below and
     # above it; a threshold fitted at 30 kPa explained 96 % of the mismatch
-    case = independent_case(152, 839011)
+    case, _, dg = _blind(152, 839011)
     assert case.truth == ["oov:mid_band"]
-    al = align(case.sim, case.real)
-    dg = diagnose(al, locate(al))
     assert dg.choice.verdict == "unexplained" and not dg.effects
     assert "falls with vacuum" in (dg.choice.families["jamming_threshold"].excluded or "")
 
@@ -463,13 +454,10 @@ def test_grip_lost_in_one_band_of_vacuum_is_not_taken_for_a_jamming_threshold():
 def test_a_small_overshoot_in_phase_5_is_read_at_the_level_of_a_zero_referenced_feature():
     # a blind case (independent generator): the pump overshoots the hold by 0.4 kPa and the grains jam denser; the
     # phase-5 overshoot is at 4 sigma, the peak force does not differ
-    case = independent_case(28, 11)
+    case, sig, dg = _blind(28, 11)
     assert case.truth == ["vacuum_overshoot"]
-    al = align(case.sim, case.real)
-    sig = locate(al)
     over = next(s for s in sig if s.feature == "overshoot_kpa")
     assert 4.0 <= over.significance < 5.0 and over.detected
     stiff = Signal("grip_stiffness_n_per_mm", "force_n", over.significance, None, 6, None, "", pd.DataFrame())
     assert not stiff.detected  # a feature any change of the grip moves keeps the 5 sigma level
-    dg = diagnose(al, sig)
     assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["vacuum_overshoot"]

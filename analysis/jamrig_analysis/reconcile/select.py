@@ -150,16 +150,23 @@ def signature_z(fam: Family, signals: list[Signal]) -> float:
     return float(max(zs)) if zs else 0.0
 
 
-def score(fit: ModelFit, fams: dict[str, FamilyFit], ctx: ModelContext) -> float:
-    """BIC minus the explained trace evidence, with the rate prior and the per-effect penalty: the choice among
-    models of a detected mismatch."""
+def _penalised_bic(fit: ModelFit, fams: dict[str, FamilyFit], credit: bool) -> float:
+    """BIC with the per-effect penalty, minus the squared trace evidence of the model's families (their credit,
+    or only what is detected)."""
     s = fit.bic + PAIR_PENALTY * max(len(fit.terms) - 1, 0)
     for name in set(fit.families):
         ff = fams.get(name)
         if ff is not None:
-            s -= min(ff.credit_z, EVIDENCE_Z_CAP) ** 2
-        if name == "rate_dependence" and ctx.lift_speed_z >= 5.0:
-            s -= RATE_PRIOR  # the lift speeds differ: a force that depends on speed is expected (alone or in a pair)
+            s -= min(ff.credit_z if credit else ff.evidence_z, EVIDENCE_Z_CAP) ** 2
+    return s
+
+
+def score(fit: ModelFit, fams: dict[str, FamilyFit], ctx: ModelContext) -> float:
+    """BIC minus the explained trace evidence, with the rate prior and the per-effect penalty: the choice among
+    models of a detected mismatch."""
+    s = _penalised_bic(fit, fams, credit=True)
+    if "rate_dependence" in fit.families and ctx.lift_speed_z >= 5.0:
+        s -= RATE_PRIOR  # the lift speeds differ: a force that depends on speed is expected (alone or in a pair)
     return s
 
 
@@ -167,12 +174,7 @@ def detection_score(fit: ModelFit, fams: dict[str, FamilyFit]) -> float:
     """The score that decides whether a model explains anything at all: BIC minus only the detected trace
     evidence, with the per-effect penalty and no prior (the choice's credit and prior rank models, they do not
     make an effect)."""
-    s = fit.bic + PAIR_PENALTY * max(len(fit.terms) - 1, 0)
-    for name in set(fit.families):
-        ff = fams.get(name)
-        if ff is not None:
-            s -= min(ff.evidence_z, EVIDENCE_Z_CAP) ** 2
-    return s
+    return _penalised_bic(fit, fams, credit=False)
 
 
 def structure_z(al: Aligned, pred: np.ndarray, df: float = 0.0, sigma_real: np.ndarray | None = None) -> float:
@@ -570,10 +572,9 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
             f"{none_fit.cv_rmse_n:.3g} N")
     elif thin or choice.needs:
         choice.verdict = "insufficient_data"
-        thin = [*thin, *choice.needs]
-        choice.needs = thin
+        choice.needs = [*thin, *choice.needs]
         choice.reasons.append("a mismatch is detected but the data cannot support a diagnosis: needs "
-                              + "; ".join(thin))
+                              + "; ".join(choice.needs))
     else:
         choice.verdict = "unexplained"
     return choice
