@@ -81,7 +81,7 @@ def py_dataclass_fields(s: sch.Schema, fields: list[sch.Field]) -> list[str]:
             ann = f.struct
             default = f"field(default_factory={f.struct})"
         elif f.array:
-            ann = f"tuple[{f.array}, ...]"
+            ann = f"Sequence[{f.array}]"
             default = "()"
         else:
             ann = "str"
@@ -129,8 +129,10 @@ def gen_python(s: sch.Schema) -> str:
     frame, wire = max_wire(s)
     o: list[str] = [f'"""{BANNER}', "", "Message dataclasses, enums and constants of the jamrig wire protocol."]
     o += ['"""', ""]
-    o += ["from __future__ import annotations", "", "import struct", "from dataclasses import dataclass, field"]
-    o += ["from enum import IntEnum, IntFlag", "from typing import ClassVar, Union", ""]
+    o += ["from __future__ import annotations", "", "import struct", "from collections.abc import Sequence"]
+    o += ["from dataclasses import dataclass, field", "from enum import IntEnum, IntFlag"]
+    o += ["from typing import ClassVar, Union"]
+    o += ["", "from jamrig.protocol.records import Records", ""]
     o += [
         f"PROTOCOL_VERSION = {s.version}",
         f"SCHEMA_HASH = 0x{s.hash32:08X}",
@@ -226,8 +228,7 @@ def gen_python(s: sch.Schema) -> str:
                 f"        if rest < 0 or rest % {item}.SIZE or rest // {item}.SIZE > cls.MAX_ITEMS:",
                 "            raise LengthError(len(p))",
                 "        v = cls._S.unpack_from(p)",
-                f"        items = tuple([{item}(*t) for t in {item}._S.iter_unpack(memoryview(p)[n:])])",
-                f"        return cls({build}, {tail.name}=items)",
+                f"        return cls({build}, {tail.name}=Records({item}, p[n:]))",
             ]
         else:
             o += [

@@ -39,8 +39,8 @@ def build(cls: type, pick: str, rng: random.Random) -> object:
         elif f.type == "str":
             n = cls.MAX_ITEMS if pick == "max" else (0 if pick == "min" else 24)
             kwargs[f.name] = "".join(chr(rng.randint(32, 126)) for _ in range(n))
-        elif f.type.startswith("tuple["):
-            item = getattr(m, f.type[6:].split(",")[0])
+        elif f.type.startswith("Sequence["):
+            item = getattr(m, f.type[len("Sequence[") :].rstrip("]"))
             n = cls.MAX_ITEMS if pick == "max" else (0 if pick == "min" else 3)
             kwargs[f.name] = tuple(build(item, pick, rng) for _ in range(n))
         else:

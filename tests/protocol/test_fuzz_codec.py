@@ -111,8 +111,8 @@ def strategy_for(cls: type) -> st.SearchStrategy:
             parts[f.name] = st.integers(lo, hi)
         elif f.type == "str":
             parts[f.name] = st.text(st.characters(min_codepoint=0, max_codepoint=255), max_size=cls.MAX_ITEMS)
-        elif f.type.startswith("tuple["):
-            item = getattr(m, f.type[len("tuple[") :].split(",")[0])
+        elif f.type.startswith("Sequence["):
+            item = getattr(m, f.type[len("Sequence[") :].rstrip("]"))
             parts[f.name] = st.lists(strategy_for(item), max_size=cls.MAX_ITEMS).map(tuple)
         else:
             sub = getattr(m, f.type)

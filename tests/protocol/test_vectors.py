@@ -11,11 +11,16 @@ from conftest import load
 from jamrig.protocol import FrameError, FrameReassembler, decode_frame, encode_frame
 from jamrig.protocol import messages as m
 from jamrig.protocol.frame import crc16
+from jamrig.protocol.records import Records
 
 
 def as_json(msg: object) -> dict:
-    """The message's fields as JSON would hold them (tuples become lists)."""
-    return json.loads(json.dumps(dataclasses.asdict(msg)))  # type: ignore[call-overload]
+    """The message's fields as JSON would hold them (tuples and records become lists)."""
+    def records(o: object) -> list:
+        assert isinstance(o, Records), type(o)
+        return [dataclasses.asdict(x) for x in o]
+
+    return json.loads(json.dumps(dataclasses.asdict(msg), default=records))  # type: ignore[call-overload]
 
 
 def from_json(cls: type, fields: dict) -> object:
@@ -26,7 +31,7 @@ def from_json(cls: type, fields: dict) -> object:
         if isinstance(v, dict):
             v = from_json(getattr(m, f.type), v)
         elif isinstance(v, list):
-            item = getattr(m, f.type[len("tuple[") :].split(",")[0])
+            item = getattr(m, f.type[len("Sequence[") :].rstrip("]"))
             v = tuple(from_json(item, x) for x in v)
         kwargs[f.name] = v
     assert set(fields) == set(kwargs), f"{cls.__name__}: unexpected JSON fields {set(fields) - set(kwargs)}"

@@ -119,23 +119,23 @@ class FrameSplitter:
         self._max = max_encoded
 
     def feed(self, chunk: bytes) -> Iterator[RawFrame | FrameError]:
-        start = 0
-        while True:
-            end = chunk.find(0, start)
-            if end < 0:
-                self._append(chunk[start:])
-                return
-            self._append(chunk[start:end])
-            if self._overflow:
-                yield FrameError("oversized", "frame longer than the maximum")
+        *complete, rest = chunk.split(DELIMITER)
+        for part in complete:
+            if self._buf or self._overflow:  # the end of a run that began in an earlier chunk
+                self._append(part)
+                body, overflow = bytes(self._buf), self._overflow
+                self._buf.clear()
+                self._overflow = False
             else:
-                try:
-                    yield split_body(bytes(self._buf))
-                except FrameError as err:
-                    yield err
-            self._buf.clear()
-            self._overflow = False
-            start = end + 1
+                body, overflow = part, len(part) > self._max
+            if overflow:
+                yield FrameError("oversized", "frame longer than the maximum")
+                continue
+            try:
+                yield split_body(body)
+            except FrameError as err:
+                yield err
+        self._append(rest)
 
     def _append(self, data: bytes) -> None:
         if self._overflow:

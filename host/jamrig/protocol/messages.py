@@ -6,9 +6,12 @@ Message dataclasses, enums and constants of the jamrig wire protocol.
 from __future__ import annotations
 
 import struct
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import IntEnum, IntFlag
 from typing import ClassVar, Union
+
+from jamrig.protocol.records import Records
 
 PROTOCOL_VERSION = 1
 SCHEMA_HASH = 0x2EE3D124
@@ -695,7 +698,7 @@ class Samples:
 
     first_counter: int = 0
     dropped_total: int = 0
-    samples: tuple[Sample, ...] = ()
+    samples: Sequence[Sample] = ()
 
     ID: ClassVar[int] = 0x90
     NAME: ClassVar[str] = "SAMPLES"
@@ -718,8 +721,7 @@ class Samples:
         if rest < 0 or rest % Sample.SIZE or rest // Sample.SIZE > cls.MAX_ITEMS:
             raise LengthError(len(p))
         v = cls._S.unpack_from(p)
-        items = tuple([Sample(*t) for t in Sample._S.iter_unpack(memoryview(p)[n:])])
-        return cls(first_counter=v[0], dropped_total=v[1], samples=items)
+        return cls(first_counter=v[0], dropped_total=v[1], samples=Records(Sample, p[n:]))
 
 
 @dataclass(frozen=True, slots=True)
