@@ -200,7 +200,7 @@ def test_heartbeat_not_armed_before_hello_nor_after_bye(connect) -> None:
     p.ack(m.SetConfig(config=default_config(heartbeat_timeout_ms=500)))
     p.ack(m.Bye())
     p.heartbeat_s = None
-    p.pump(1.0)
+    p.pump(2.0)  # four 500 ms watchdogs on the wall clock: more than one even where the emulator slows a silent host
     st = p.status()
     assert st.state == m.State.IDLE and st.fault == F.NONE, st
 

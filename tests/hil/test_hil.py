@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from jamrig.hil import HilDevice, ensure_built
+from jamrig.hil.bridge import HOST_SILENT_S, SILENT_SPEED
 from jamrig.hil.build import Built
 from jamrig.hil.safety import abort_to_vent, heartbeat_to_safe, over_vacuum_to_vent
 from jamrig.link.probe import Probe
@@ -110,3 +111,22 @@ def test_safety_timings_emulated(hil_real_time: tuple[HilDevice, Probe]) -> None
     assert 500 <= t.ms <= 505, t
     t = over_vacuum_to_vent(dev, p, trip_pa=20000)
     assert 0 < t.ms <= 5.0, t
+
+
+def test_a_silent_host_slows_the_emulation_and_still_loses_the_watchdog(hil: tuple[HilDevice, Probe]) -> None:
+    """A host that stops talking (stalled by a loaded machine, or on purpose) gets wall time: the emulation
+    slows to SILENT_SPEED, while the firmware's watchdog still runs out in emulated time and faults."""
+    dev, p = hil
+    p.pump(0.3)
+    p.heartbeat_s = None
+    since = len(p.got.events)
+    p.pump(2 * HOST_SILENT_S)  # the silence is noticed
+    a = dev.stats()
+    p.pump(0.8)
+    b = dev.stats()
+    speed = (b["emulated_s"] - a["emulated_s"]) / (b["wall_s"] - a["wall_s"])
+    assert speed <= SILENT_SPEED * 1.1, (speed, a, b)
+    ev = p.wait_event(lambda e: isinstance(e, m.Fault), 30.0, since)
+    assert isinstance(ev, m.Fault) and ev.code == m.FaultCode.HEARTBEAT_LOST, ev
+    st = p.status()
+    assert st.state == m.State.FAULTED and st.fault == m.FaultCode.HEARTBEAT_LOST, st

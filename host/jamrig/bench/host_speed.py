@@ -59,7 +59,8 @@ def decode_figures() -> list[Figure]:
     limit = line_frame_rate(MAX_BAUD, frame_bytes)
     return [Figure("host frames decoded per second (SAMPLES, 6 per frame)", rate, "frame/s",
                    f"the line's frame rate at {MAX_BAUD} baud", limit, ">= 100 x", met=at_least(rate, 100 * limit),
-                   note=f"line carries {limit:.0f} frames/s of {frame_bytes} B")]
+                   note=f"line carries {limit:.0f} frames/s of {frame_bytes} B; per frame the reader thread's work: "
+                        "COBS, CRC, header and length checks (the samples are unpacked by whoever reads them first)")]
 
 
 def cpu_figure(seconds: float = 5.0) -> Figure:

@@ -23,6 +23,7 @@ import tty
 from collections import deque
 from typing import Any
 
+from jamrig.link.link import DEFAULT_TIMING
 from jamrig.sim.params import RigParams
 from jamrig.sim.plant import Plant, PlantFaults
 
@@ -34,6 +35,15 @@ IN_LIMIT, IN_ESTOP, IN_CONVERSION, IN_QUIT = 1, 2, 4, 128
 EV_VENT_OPENED, EV_HX711_READ, EV_SAFE = 1, 2, 4
 CONTROL_EVERY = 16  # ticks between two looks at the command pipe
 PACE_EVERY = 8  # ticks between two looks at the wall clock
+# Wall time the emulation may make up after it fell behind (a loaded machine): at most this much is run faster
+# than max_speed, so that no stretch of emulated time outruns the host's wall-clock keepalive.
+CATCH_UP_S = 0.02
+# Once the host has spoken, a silence longer than two of its keepalives (it is stalled: a loaded machine, or it
+# stopped on purpose) slows the emulation to SILENT_SPEED until it speaks again. The firmware sees the same
+# emulated time either way; the host gets more wall time before its watchdog runs out, and a deliberate
+# silence (a heartbeat-loss test) still ends in the fault, later on the wall clock.
+HOST_SILENT_S = 2 * DEFAULT_TIMING.keepalive_s
+SILENT_SPEED = 0.5
 VACUUM_LOG_TICKS = 120_000  # two emulated minutes of applied sensor readings
 
 # NXP MPXV6115V on the Uno's A0 (hardware/pins.toml): 4600 mV at 0 Pa vacuum, 200 mV at 115 kPa.
@@ -78,6 +88,9 @@ class Bridge:
         self.fast = True
         self.outputs = OUT_VENT_OPEN
         self.started_wall: float | None = None
+        self._pace_from = (0.0, 0)  # (wall s, tick) that the pace counts from
+        self._pace_speed = self.max_speed  # the speed it paces at: max_speed, or SILENT_SPEED while the host is
+        self._host_heard: float | None = None  # wall time of the last tick that took a byte from the host
         self.rx_total = 0
         self.tx_total = 0
         self.hx711_reads = 0
@@ -108,6 +121,7 @@ class Bridge:
         tick, steps, outputs, events, rx, tx, _pad, vent_cycle, safe_cycle, delim_cycle = REPORT.unpack(data)
         if self.started_wall is None:
             self.started_wall = time.monotonic()
+            self._pace_from = (self.started_wall, tick)
         fast = bool(outputs & OUT_FAST)
         if fast != self.fast:
             self.fast = fast
@@ -115,6 +129,8 @@ class Bridge:
         self.outputs = outputs
         self.plant.step(steps, bool(outputs & OUT_PUMP), bool(outputs & OUT_VALVE), bool(outputs & OUT_VENT_OPEN))
         self.rx_total += rx
+        if rx:
+            self._host_heard = time.monotonic()
         self.tx_total += tx
         if events & EV_HX711_READ:
             self.hx711_reads += 1
@@ -130,11 +146,22 @@ class Bridge:
 
     def _pace(self) -> None:
         """Hold the emulation back to max_speed x the wall clock (the firmware sleeps between interrupts, which
-        the emulator skips at once)."""
-        assert self.started_wall is not None
-        ahead_s = self.started_wall + self.tick / 1000.0 / self.max_speed - time.monotonic()
+        the emulator skips at once), or to SILENT_SPEED while the host is silent. Time lost while the machine was
+        busy is not made up beyond CATCH_UP_S: a burst at full emulator speed would let the firmware's watchdog
+        run out between two of the host's keepalives, which it sends on the wall clock."""
+        now = time.monotonic()
+        speed = self.max_speed
+        if self._host_heard is not None and now - self._host_heard > HOST_SILENT_S:
+            speed = min(speed, SILENT_SPEED)
+        if speed != self._pace_speed:
+            self._pace_speed = speed
+            self._pace_from = (now, self.tick)
+        wall0, tick0 = self._pace_from
+        ahead_s = wall0 + (self.tick - tick0) / 1000.0 / speed - now
         if ahead_s > 0.0:
             time.sleep(ahead_s)
+        elif ahead_s < -CATCH_UP_S:
+            self._pace_from = (now - CATCH_UP_S, self.tick)
 
     def first_above(self, pa: int, before_cycle: int) -> int | None:
         """Start cycle of the run of readings above pa that ends at before_cycle (None: no such run)."""
