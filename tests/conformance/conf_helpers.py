@@ -70,8 +70,9 @@ DIFFERENCES = {
         "(without -DJAMRIG_ESTOP) does not read D2, so an e-stop faults the simulated device only"),
     "heartbeat_clock": Difference(
         "wall clock", "device clock",
-        "the simulated device measures the host's silence on the wall clock, the firmware on its own "
-        "micros(); equal in real time, different when the emulator runs faster or slower than real time"),
+        "the simulated device measures the host's silence on the wall clock while its thread runs, the "
+        "firmware on its own micros(); equal in real time, different when the emulator runs faster or slower "
+        "than real time"),
     "vacuum_resolution": Difference(
         "gauge in Pa (80 Pa noise)", "10-bit ADC of the sensor voltage (~127 Pa per code, 4-sample mean)",
         "the firmware reads the vacuum through the ADC, so its vacuum_pa is quantised"),

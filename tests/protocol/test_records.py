@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import operator
 import pickle
 
 import pytest
@@ -24,7 +25,7 @@ def test_decoded_records_equal_the_samples_sent() -> None:
     got = decoded()
     assert isinstance(got.samples, Records)
     assert len(got.samples) == 5
-    assert got.samples == SAMPLES and SAMPLES == got.samples
+    assert got.samples == SAMPLES and operator.eq(SAMPLES, got.samples)  # both ways round
     assert got == m.Samples(first_counter=9, dropped_total=2, samples=SAMPLES)
     assert got.samples[1] == SAMPLES[1] and got.samples[-1].flags == 4 and got.samples[1:3] == SAMPLES[1:3]
     assert [s.t_us for s in got.samples] == [0, 1000, 2000, 3000, 4000]

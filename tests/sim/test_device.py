@@ -257,6 +257,24 @@ def test_heartbeat_loss_on_the_wall_clock(connect) -> None:
     assert not any(isinstance(e.message, m.Fault) for e in c.got.events[n:])
 
 
+def test_a_stall_of_the_device_thread_is_not_the_hosts_silence(connect) -> None:
+    """A process that stops for longer than the watchdog (a loaded machine, one call holding the interpreter)
+    stops the host's keepalive and the simulated device together: the device does not fault for it."""
+    dev, c = connect(heartbeat_s=0.1)
+    c.configure(heartbeat_timeout_ms=500)
+    c.poll(0.2)
+    n = len(c.got.events)
+    c.heartbeat_s = None
+    with dev.lock:  # the device's loop waits here, as it would for an interpreter held elsewhere
+        time.sleep(1.5)
+    c.heartbeat_s = 0.1
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 0.6:
+        c.poll(0.02)
+    assert not any(isinstance(e.message, m.Fault) for e in c.got.events[n:]), c.got.events[n:]
+    assert c.status().state == m.State.IDLE
+
+
 def _collect(c: Client, n_samples: int, timeout_s: float = 20.0) -> list[m.Samples]:
     start = len(c.got.samples)
     end = time.monotonic() + timeout_s

@@ -8,6 +8,9 @@ between cycles (writing the recording, starting the next one) shares the interpr
 With realtime=True it follows the wall clock.
 The heartbeat watchdog always measures the host's silence on the wall clock, because the host lives
 there: a host that sends a HEARTBEAT every 0.5 s wall time stays connected however fast the device runs.
+It counts the wall time during which the device's own thread ran (AwakeClock): a stall of the whole
+process (a loaded machine, the interpreter held by one call) stalls the host's keepalive and the device
+alike, and is not the host's silence.
 Back-pressure: when the host does not read the pty, the virtual clock waits (bytes are never lost
 between the virtual UART and the pty); drops happen only where the virtual UART (baud/10 bytes per
 virtual second) cannot carry the telemetry, exactly as on the real link.
@@ -34,6 +37,23 @@ RX_POLL_S = 0.05  # the receiving thread's wait for host bytes before it checks 
 WIRE_BACKLOG = 16384  # bytes waiting for the host before the virtual clock pauses
 WRITE_CHUNK = 2048  # bytes gathered before a write to the pty ...
 WRITE_LATENCY_S = 0.001  # ... or this long on the wall clock since the last write
+MAX_UNSEEN_S = 0.1  # the most wall time one pass of the device loop adds to the watchdog's clock
+
+
+class AwakeClock:
+    """Wall time as the device's thread saw it pass: each pass of its loop adds the wall time since the last
+    pass, but at most MAX_UNSEEN_S (the loop itself never waits longer than a few milliseconds)."""
+
+    def __init__(self) -> None:
+        self._last = time.monotonic()
+        self._t = self._last
+
+    def advance(self, now: float) -> None:
+        self._t += min(now - self._last, MAX_UNSEEN_S)
+        self._last = now
+
+    def __call__(self) -> float:
+        return self._t + min(time.monotonic() - self._last, MAX_UNSEEN_S)
 
 
 class SimDevice:
@@ -48,7 +68,8 @@ class SimDevice:
         self.baud = baud
         self.max_speed_factor = max_speed_factor
         self.idle_speed_factor = idle_speed_factor
-        self.firmware = SimFirmware(rig, self.effects, seed, baud)
+        self.clock = AwakeClock()
+        self.firmware = SimFirmware(rig, self.effects, seed, baud, wall_clock=self.clock)
         self.lock = threading.Lock()
         self._thread: threading.Thread | None = None
         self._rx_thread: threading.Thread | None = None
@@ -157,6 +178,7 @@ class SimDevice:
         last_write = t_start
         while not self._stop.is_set():
             now = time.monotonic()
+            self.clock.advance(now)
             self.wall_s = now - t_start
             if self._inbox:
                 self._rx_event.clear()
