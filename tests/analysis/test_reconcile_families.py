@@ -21,7 +21,7 @@ from jamrig.bench.reconcile_accuracy import independent_case
 from jamrig_analysis.io import from_frames
 from jamrig_analysis.reconcile import Report
 from jamrig_analysis.reconcile import reconcile_data as _reconcile_data
-from jamrig_analysis.reconcile.align import align
+from jamrig_analysis.reconcile.align import align, read_as_recording_samples, trace_features
 from jamrig_analysis.reconcile.candidates import candidate
 from jamrig_analysis.reconcile.diagnose import diagnose
 from jamrig_analysis.reconcile.fit import fit_model
@@ -410,6 +410,22 @@ def test_a_prior_alone_does_not_make_an_effect():
     assert case.truth == []
     assert dg.choice.verdict != "named" and not dg.effects
     assert any("improves the BIC by only" in r for r in dg.choice.reasons), dg.choice.reasons
+
+
+def test_a_faster_lift_read_at_a_slower_rate_is_not_an_effect():
+    # a blind case (independent generator) with no effect: the real lift is 3x faster and sampled at 20 Hz
+    # against the simulation's 100 Hz, so its highest samples fall further below the grips' true peaks (2.4 %
+    # against 0.1 %): read as measured, the recording held 3.5 sigma less, named rate dependence
+    case = independent_case(83, 904941)
+    assert case.truth == []
+    al = align(case.sim, case.real)
+    (note,) = [msg for msg in al.messages if "fall short of a grip's true peak" in msg]
+    assert "the recording's by 2." in note
+    sig = locate(al)
+    dg = diagnose(al, sig)
+    assert dg.choice.verdict == "none" and not dg.effects, dg.choice.reasons
+    raw = read_as_recording_samples(case.sim, trace_features(case.sim), trace_features(case.real))[0]
+    assert raw is not case.sim and (raw.cycles["peak_force_n"] <= case.sim.cycles["peak_force_n"] + 1e-12).all()
 
 
 def test_a_gauge_offset_of_tens_of_pascals_is_read_off_the_vented_traces():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -32,12 +33,35 @@ FEATURE_COLUMNS: tuple[str, ...] = (
     "peak_plateau_fraction",
     "overshoot_kpa",
     "sample_rate_hz",
+    "peak_sampling_deficit",
     *SUM_COLUMNS,
 )
 GRIPPED_NOISE_MULTIPLE = 20.0
 EDGE_SAMPLES = 3
 PLATEAU_BAND = 0.02  # the top band of a lift: within 2 % (or 3 noise sigmas) of its peak
 OVERSHOOT_MEDIAN = 5  # samples in the running median of the phase-5 vacuum
+DEFICIT_SAMPLES = 5  # samples before a peak whose slope says how far the sampled peak falls short of the true one
+# the two sides' median sampling deficits must differ by this share of the peak before the simulation is read
+# as the recording samples it (below it, the difference is the slopes' own scatter)
+DEFICIT_MIN_DIFFERENCE = 0.005
+
+
+def peak_sampling_deficit(t: np.ndarray, f: np.ndarray, lift: np.ndarray, k: int) -> float:
+    """How far a lift's highest sample falls short of the force's true peak, as a share of it.
+
+    A grip that lets go between two samples drops from its peak before the next one is taken: the highest
+    sample lies on average half a sample interval of the rise below the peak (its rate just before, times
+    dt / 2). A peak at the lift's last sample, or a flat top, has no such shortfall.
+    """
+    fpk = float(f[k])
+    if fpk <= 0 or k >= int(lift[-1]):
+        return 0.0
+    before = lift[(lift <= k) & (lift > k - DEFICIT_SAMPLES)]
+    if before.size < 3 or np.ptp(t[before]) <= 0:
+        return 0.0
+    slope = float(np.polyfit(t[before], f[before], 1)[0])
+    dt = float(np.median(np.diff(t[lift])))
+    return float(np.clip(slope * dt / 2.0 / fpk, 0.0, 0.2))
 
 
 def _median_before(v: np.ndarray, i: int, n: int = EDGE_SAMPLES) -> float:
@@ -181,6 +205,7 @@ def trace_features(data: CampaignData) -> pd.DataFrame:
                 "peak_plateau_fraction": plateau_fraction(f[lift], fpk, noise) if gripped else np.nan,
                 "overshoot_kpa": overshoot_kpa(p, ph),
                 "sample_rate_hz": rate,
+                "peak_sampling_deficit": peak_sampling_deficit(t, f, lift, k) if gripped else np.nan,
                 **cycle_sums(t, p, ph, k, ambient),
             }
         )
@@ -415,11 +440,41 @@ def chord_stiffnesses(data: CampaignData, feat: pd.DataFrame, other: CampaignDat
     return np.array([chords.get(key, np.nan) for key in keys])
 
 
+def _deficit_by_setpoint(feat: pd.DataFrame) -> pd.Series:
+    d = feat.dropna(subset=["peak_sampling_deficit"])
+    return d.groupby("setpoint_kpa", sort=True)["peak_sampling_deficit"].median()
+
+
+def read_as_recording_samples(sim: CampaignData, sim_feat: pd.DataFrame,
+                              real_feat: pd.DataFrame) -> tuple[CampaignData, str | None]:
+    """The simulation's peaks as the recording's sampling would read them, where the two sample a lift's
+    rise differently (sample rate, lift speed): each simulated peak gains its own sampling deficit back and
+    loses the recording's at that vacuum. Unchanged where the sides' deficits agree."""
+    d_sim, d_real = _deficit_by_setpoint(sim_feat), _deficit_by_setpoint(real_feat)
+    if d_sim.empty or d_real.empty:
+        return sim, None
+    if abs(float(d_real.median()) - float(d_sim.median())) < DEFICIT_MIN_DIFFERENCE:
+        return sim, None
+    cyc = sim.cycles.copy()
+    sp = cyc["setpoint_kpa"].to_numpy(dtype=np.float64)
+    own = sim_feat.set_index(["setpoint_kpa", "repeat"])["peak_sampling_deficit"]
+    own = own.reindex(pd.MultiIndex.from_frame(cyc[["setpoint_kpa", "repeat"]])).to_numpy(dtype=np.float64)
+    own = np.where(np.isfinite(own), own, 0.0)
+    theirs = np.interp(sp, d_real.index.to_numpy(dtype=np.float64), d_real.to_numpy(dtype=np.float64))
+    grip = sp > VENTED_KPA
+    cyc["peak_force_n"] = np.where(grip, cyc["peak_force_n"] * (1.0 + own) * (1.0 - theirs), cyc["peak_force_n"])
+    note = (f"peaks are read from samples, which fall short of a grip's true peak by half a sample interval of "
+            f"its rise: the recording's by {100 * float(d_real.median()):.1f} %, the simulation's by "
+            f"{100 * float(d_sim.median()):.1f} % (median); the simulation is compared as the recording samples it")
+    return dataclasses.replace(sim, cycles=cyc), note
+
+
 def align(sim: CampaignData, real: CampaignData) -> Aligned:
     """Match recording cycles to the sim in vacuum; out-of-range setpoints are excluded (no extrapolation)."""
+    real_feat, sim_feat = trace_features(real), trace_features(sim)
+    sim, sampling_note = read_as_recording_samples(sim, sim_feat, real_feat)
     curve = sim_curve(sim, real)
     lo, hi = float(curve.setpoints_kpa.min()), float(curve.setpoints_kpa.max())
-    real_feat, sim_feat = trace_features(real), trace_features(sim)
     if real.has_traces and sim.has_traces:  # both sides' chords between the same two force gains
         real_feat["chord_stiffness_n_per_mm"] = chord_stiffnesses(real, real_feat, sim, sim_feat)
         sim_feat["chord_stiffness_n_per_mm"] = chord_stiffnesses(sim, sim_feat, real, real_feat)
@@ -431,6 +486,8 @@ def align(sim: CampaignData, real: CampaignData) -> Aligned:
     out_of_range = (cyc["setpoint_kpa"] < lo - tol) | (cyc["setpoint_kpa"] > hi + tol)
     excluded = sorted(float(s) for s in cyc.loc[out_of_range, "setpoint_kpa"].unique())
     messages: list[str] = [*sim.quality_notes("simulation"), *real.quality_notes("recording")]
+    if sampling_note is not None:
+        messages.append(sampling_note)
     if excluded:
         messages.append(
             f"recording setpoints {excluded} kPa lie outside the simulated range [{lo:g}, {hi:g}] kPa: "

@@ -45,6 +45,10 @@ from jamrig_analysis.reconcile.locate import (
 
 BIC_MIN_GAIN = 10.0
 BIC_AMBIGUOUS = 2.0
+# a second effect, wear against a change with vacuum, when the setpoints ran in vacuum order: the two are
+# confounded, and a difference short of "strong" evidence (Kass and Raftery's 6) says more about the forms than
+# the physics
+BIC_CONFOUNDED = 6.0
 ABSENT_Z = 2.0  # a required trace signature below detection but at least this strong (its way) is not absent
 SIGNATURE_MARGIN = 2.0  # a shaped family must beat the uniform gain by this much
 PAIR_PENALTY = 10.0  # a second effect must gain as much as a first one
@@ -519,7 +523,16 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
                               "cycles that slip and let go early, not in the list")
     choice.trend_z = trend_z(al, y - best.prediction, sigma)
     structured = choice.structure_z >= STRUCTURE_Z or choice.trend_z >= TREND_Z
-    rivals = [(s2, m2) for s2, m2 in ranked[1:] if s2 - best_score < BIC_AMBIGUOUS
+    confounded = order_follows_vacuum(ctx)
+
+    def margin(m2: ModelFit) -> float:
+        """How close a rival must come to tie: wider for a second effect that is wear against a change with
+        vacuum (the pair's first effect shared) when run order follows vacuum."""
+        second = len(best.families) == len(m2.families) == 2 and set(best.families) & set(m2.families)
+        wear = "wear" in set(best.families) ^ set(m2.families)
+        return BIC_CONFOUNDED if confounded and second and wear else BIC_AMBIGUOUS
+
+    rivals = [(s2, m2) for s2, m2 in ranked[1:] if s2 - best_score < margin(m2)
               and not (set(m2.families) <= set(best.families) or set(best.families) <= set(m2.families))]
     if ok and rivals:
         rival_models = [m for _, m in rivals]
@@ -529,7 +542,7 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
             s2, m2 = rivals[0]
             choice.reasons.append(f"data cannot tell {best.label} from {m2.label} (delta score "
                                   f"{s2 - best_score:.1f})")
-            if "wear" in set(best.families) ^ set(m2.families) and order_follows_vacuum(ctx):
+            if "wear" in set(best.families) ^ set(m2.families) and confounded:
                 choice.needs.append(
                     f"the setpoints run in random order (run order follows vacuum here, rank correlation "
                     f"{order_rank_correlation(ctx):.2f}): wear with use and a change with vacuum look alike")
@@ -539,8 +552,7 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
             seconds = sorted({f for m in (best, *rival_models) for f in m.families} - {name})
             choice.caveats.append(
                 f"a second effect beside {name} is needed (score {s1 - best_score:.1f} better with one) but the "
-                f"data cannot tell {' from '.join(seconds)}: {name} is named alone and the rest is left to the "
-                "non-parametric discrepancy")
+                f"data cannot tell {' from '.join(seconds)}: the rest is left to the non-parametric discrepancy")
             best_score, best, gain = s1, single, base - s1
             choice.model = single
             choice.leaves_structure = True
