@@ -164,15 +164,19 @@ class Bridge:
             self._pace_from = (now - CATCH_UP_S, self.tick)
 
     def first_above(self, pa: int, before_cycle: int) -> int | None:
-        """Start cycle of the run of readings above pa that ends at before_cycle (None: no such run)."""
+        """Start cycle of the first reading above pa since the readings were last clearly below it (by three
+        sigmas of the gauge's noise), looking back from before_cycle (None: no reading above pa). A reading
+        crossing the level dips back below it by noise: the earliest of the crossing readings counts."""
         before_tick = before_cycle // TICK_CYCLES
+        clearly_below = pa - 3.0 * self.plant.rig.gauge_noise_kpa * 1000.0
         first: int | None = None
         for tick, reading in reversed(self.vacuum_log):
             if tick > before_tick:
                 continue
-            if reading <= pa:
+            if reading <= clearly_below:
                 break
-            first = tick
+            if reading > pa:
+                first = tick
         return None if first is None else first * TICK_CYCLES
 
     # ------------------------------------------------------------------------------------------

@@ -181,7 +181,8 @@ class HilDevice:
         return self._call("safety")  # type: ignore[return-value]
 
     def first_above(self, pa: int, before_cycle: int) -> int | None:
-        """Cycle at which the applied vacuum reading rose above pa for the run ending at before_cycle."""
+        """Cycle of the first applied vacuum reading above pa since the readings were last clearly below it,
+        looking back from before_cycle."""
         c = self._call("first_above", pa=pa, before_cycle=before_cycle)["cycle"]
         return None if c is None else int(c)
 
