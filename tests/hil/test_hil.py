@@ -114,19 +114,19 @@ def test_safety_timings_emulated(hil_real_time: tuple[HilDevice, Probe]) -> None
 
 
 def test_a_silent_host_slows_the_emulation_and_still_loses_the_watchdog(hil: tuple[HilDevice, Probe]) -> None:
-    """A host that stops talking (stalled by a loaded machine, or on purpose) gets wall time: the emulation
-    slows to SILENT_SPEED, while the firmware's watchdog still runs out in emulated time and faults."""
+    """A host that stops talking (stalled by a loaded machine, or on purpose) gets wall time: the bridge paces
+    the emulation at SILENT_SPEED until the host speaks again, while the firmware's watchdog still runs out in
+    emulated time and faults."""
     dev, p = hil
     p.pump(0.3)
+    assert dev.stats()["pace_speed"] == dev.max_speed  # heartbeating
     p.heartbeat_s = None
     since = len(p.got.events)
     p.pump(2 * HOST_SILENT_S)  # the silence is noticed
-    a = dev.stats()
-    p.pump(0.8)
-    b = dev.stats()
-    speed = (b["emulated_s"] - a["emulated_s"]) / (b["wall_s"] - a["wall_s"])
-    assert speed <= SILENT_SPEED * 1.1, (speed, a, b)
+    assert dev.stats()["pace_speed"] == SILENT_SPEED
     ev = p.wait_event(lambda e: isinstance(e, m.Fault), 30.0, since)
     assert isinstance(ev, m.Fault) and ev.code == m.FaultCode.HEARTBEAT_LOST, ev
     st = p.status()
     assert st.state == m.State.FAULTED and st.fault == m.FaultCode.HEARTBEAT_LOST, st
+    p.pump(0.05)
+    assert dev.stats()["pace_speed"] == dev.max_speed  # the host spoke: full pace again

@@ -525,12 +525,14 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
     structured = choice.structure_z >= STRUCTURE_Z or choice.trend_z >= TREND_Z
     confounded = order_follows_vacuum(ctx)
 
+    def by_wear(m2: ModelFit) -> bool:
+        return "wear" in set(best.families) ^ set(m2.families)
+
     def margin(m2: ModelFit) -> float:
         """How close a rival must come to tie: wider for a second effect that is wear against a change with
         vacuum (the pair's first effect shared) when run order follows vacuum."""
         second = len(best.families) == len(m2.families) == 2 and set(best.families) & set(m2.families)
-        wear = "wear" in set(best.families) ^ set(m2.families)
-        return BIC_CONFOUNDED if confounded and second and wear else BIC_AMBIGUOUS
+        return BIC_CONFOUNDED if confounded and second and by_wear(m2) else BIC_AMBIGUOUS
 
     rivals = [(s2, m2) for s2, m2 in ranked[1:] if s2 - best_score < margin(m2)
               and not (set(m2.families) <= set(best.families) or set(best.families) <= set(m2.families))]
@@ -542,7 +544,7 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
             s2, m2 = rivals[0]
             choice.reasons.append(f"data cannot tell {best.label} from {m2.label} (delta score "
                                   f"{s2 - best_score:.1f})")
-            if "wear" in set(best.families) ^ set(m2.families) and confounded:
+            if confounded and by_wear(m2):
                 choice.needs.append(
                     f"the setpoints run in random order (run order follows vacuum here, rank correlation "
                     f"{order_rank_correlation(ctx):.2f}): wear with use and a change with vacuum look alike")

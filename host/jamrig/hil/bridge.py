@@ -89,7 +89,7 @@ class Bridge:
         self.outputs = OUT_VENT_OPEN
         self.started_wall: float | None = None
         self._pace_from = (0.0, 0)  # (wall s, tick) that the pace counts from
-        self._pace_speed = self.max_speed  # the speed it paces at: max_speed, or SILENT_SPEED while the host is
+        self._pace_speed = self.max_speed  # max_speed, or SILENT_SPEED while the host is silent
         self._host_heard: float | None = None  # wall time of the last tick that took a byte from the host
         self.rx_total = 0
         self.tx_total = 0
@@ -204,7 +204,8 @@ class Bridge:
             wall = time.monotonic() - self.started_wall if self.started_wall is not None else 0.0
             pl = self.plant
             return {"ticks": self.tick, "emulated_s": self.tick / 1000.0, "wall_s": wall,
-                    "speed": (self.tick / 1000.0) / wall if wall > 0 else 0.0, "rx_bytes": self.rx_total,
+                    "speed": (self.tick / 1000.0) / wall if wall > 0 else 0.0, "pace_speed": self._pace_speed,
+                    "rx_bytes": self.rx_total,
                     "tx_bytes": self.tx_total, "hx711_reads": self.hx711_reads, "conversions": pl.conversions,
                     "position_steps": pl.position_steps, "vacuum_kpa": pl.vacuum_kpa, "force_n": pl.force_n,
                     "outputs": self.outputs, "running": self.proc.poll() is None}, False
