@@ -31,6 +31,7 @@ class FakeHal : public core::Hal {
   int32_t phys = 12000;        // true position in steps below the switch
   int32_t switch_at = 0;       // switch closed while phys <= switch_at
   int force_limit = -1;        // -1 follow the plant, 0 open, 1 closed
+  int limit_closes_after = -1;  // >= 0: the switch reads closed from this many reads on (as if it closed then)
   bool record_steps = false;
   std::vector<uint64_t> step_times_ns;
   double vac_pa = 0;
@@ -116,7 +117,11 @@ class FakeHal : public core::Hal {
     if (pull) v += pull(*this);
     return v;
   }
-  bool limit_top() override { return force_limit >= 0 ? force_limit == 1 : phys <= switch_at; }
+  bool limit_top() override {
+    if (limit_closes_after == 0) force_limit = 1;
+    if (limit_closes_after >= 0) --limit_closes_after;
+    return force_limit >= 0 ? force_limit == 1 : phys <= switch_at;
+  }
   bool estop() override { return estop_on; }
   int16_t rx_byte() override {
     if (rx.empty()) return -1;

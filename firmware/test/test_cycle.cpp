@@ -96,6 +96,20 @@ TEST(Cycle, RunsAllSixPhasesInOrderAndReportsThePeak) {
   EXPECT_TRUE(st.flags & proto::flag::tared);
 }
 
+TEST(Homing, WhicheverReadTheSwitchClosesAtHomingFindsItAndNeverFails) {
+  // The switch closes at the HOME (at the n-th read of it from then on): whether the pass that takes the
+  // HOME read it open or closed, homing goes by that pass's reading (start the move, then find the switch);
+  // a second look inside the same pass that saw it closed left no move and no switch: homing_failed.
+  for (int n = 0; n < 8; ++n) {
+    Rig r;
+    r.hal.limit_closes_after = n;
+    ASSERT_EQ(r.cmd(proto::Home{}).id, proto::msg_id::ACK) << n;
+    ASSERT_TRUE(r.run_until([&] { return r.dev.state() != proto::State::busy; }, 2000)) << n;
+    EXPECT_EQ(r.dev.state(), proto::State::idle) << "switch closed at read " << n;
+    EXPECT_TRUE(r.dev.homed()) << n;
+  }
+}
+
 TEST(Cycle, StatusReportsCycleStateAndPhase) {
   Rig r;
   r.cmd(run_cycle(test_cycle()));

@@ -116,7 +116,7 @@ void Device::start_home() {
   hal_->set_motor_enable(true);
   motor_on_ = true;
   uint32_t max_steps = uint32_t(um_to_steps(int32_t(cfg_.travel_um + proto::device::kHomingExtraUm), cfg_.steps_per_mm));
-  homing_.start(*hal_, motion_, max_steps, um_speed_to_hps(cfg_.home_speed_um_s, cfg_.steps_per_mm),
+  homing_.start(*hal_, motion_, limit_, max_steps, um_speed_to_hps(cfg_.home_speed_um_s, cfg_.steps_per_mm),
                 accel_steps_s2_);
 }
 

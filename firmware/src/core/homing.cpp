@@ -4,9 +4,10 @@
 namespace jamrig {
 namespace core {
 
-void Homing::start(Hal& hal, Motion& motion, uint32_t max_steps, uint32_t rate_hps, uint32_t accel_steps_s2) {
+void Homing::start(Hal& hal, Motion& motion, bool limit_closed, uint32_t max_steps, uint32_t rate_hps,
+                   uint32_t accel_steps_s2) {
   start_pos_ = hal.step_position();
-  if (hal.limit_top()) return;  // already at the switch: poll() finishes at once
+  if (limit_closed) return;  // already at the switch: poll() finishes at once
   motion.start(hal, start_pos_ - int32_t(max_steps), rate_hps, accel_steps_s2);
 }
 
