@@ -3,6 +3,11 @@
 Started by HilDevice as `python -m jamrig.hil.bridge`. Its stdin carries one JSON line of setup
 (harness, elf, rig, effects, seed), then JSON commands (inject, grips, safety, stats, quit); each
 command gets one JSON line on stdout. The first stdout line is {"port": PTY} once the harness runs.
+
+The sensor record for a tick is sent SENSOR_LEAD_TICKS ahead of it: the harness runs tick k + 1 on readings taken
+after tick k - 1 while the plant steps on tick k's report, so the emulator and the plant run at the same time
+instead of in turn. The firmware reads its sensors one millisecond late (its own sensors lag more: the HX711
+converts for 12.5 ms); what a reading is compared against is the tick it was applied in (vacuum_log).
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ SENSORS = struct.Struct("<HBBi")  # harness.c sensors_t
 OUT_PUMP, OUT_VALVE, OUT_VENT_OPEN, OUT_MOTOR, OUT_FAST, OUT_LED = 1, 2, 4, 8, 16, 32
 IN_LIMIT, IN_ESTOP, IN_CONVERSION, IN_QUIT = 1, 2, 4, 128
 EV_VENT_OPENED, EV_HX711_READ, EV_SAFE = 1, 2, 4
+SENSOR_LEAD_TICKS = 1  # sensor records in flight ahead of the tick the harness runs
 CONTROL_EVERY = 16  # ticks between two looks at the command pipe
 PACE_EVERY = 8  # ticks between two looks at the wall clock
 # Wall time the emulation may make up after it fell behind (a loaded machine): at most this much is run faster
@@ -103,11 +109,12 @@ class Bridge:
         self.sampled_peak: dict[int, float] = {}  # grip -> largest true force at an HX711 conversion since it formed
 
     # ------------------------------------------------------------------------------------------
-    def sensors(self) -> bytes:
+    def sensors(self, tick: int) -> bytes:
+        """The sensor record the harness applies in `tick` (the plant as it stands now)."""
         pl = self.plant
         gauge = pl.read_gauge_kpa()
         mv = sensor_mv(gauge)
-        self.vacuum_log.append((self.tick, mv_to_pa(mv)))
+        self.vacuum_log.append((tick, mv_to_pa(mv)))
         inputs = (IN_LIMIT if pl.limit_closed else 0) | (IN_ESTOP if pl.faults.estop else 0)
         conv = pl.take_conversion()
         if conv is not None:
@@ -218,7 +225,7 @@ class Bridge:
         out.write(json.dumps({"port": self.port, "pid": self.proc.pid}) + "\n")
         out.flush()
         chan = self.chan
-        chan.sendall(self.sensors())
+        chan.sendall(b"".join(self.sensors(t) for t in range(SENSOR_LEAD_TICKS + 1)))
         chan.settimeout(0.05)
         ctl_fd = control.fd
         since_ctl = 0
@@ -253,7 +260,7 @@ class Bridge:
                 continue
             self.on_report(bytes(self._buf))
             self._buf.clear()
-            chan.sendall(self.sensors())
+            chan.sendall(self.sensors(self.tick + SENSOR_LEAD_TICKS))
         self.stop()
 
     def stop(self) -> None:
