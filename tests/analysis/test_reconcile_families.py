@@ -27,7 +27,13 @@ from jamrig_analysis.reconcile.diagnose import diagnose
 from jamrig_analysis.reconcile.fit import fit_model
 from jamrig_analysis.reconcile.locate import LOW_TAIL_Z, Signal, locate, low_tail_z
 from jamrig_analysis.reconcile.measure import build_context
-from jamrig_analysis.reconcile.select import _common_effect, evidence_z, monotone_violation_chi2
+from jamrig_analysis.reconcile.select import (
+    _common_effect,
+    clipped_cycles,
+    evidence_z,
+    monotone_violation_chi2,
+    structure_z,
+)
 
 
 def reconcile_data(sim, real, out) -> Report:
@@ -193,6 +199,52 @@ def test_saturation_named_from_peaks_piling_up_at_the_limit(tmp_path):
     assert abs(rep.doc["effect"]["parameters"]["limit_n"]["value"] - 15.0) < 0.05
     ties = next(s for s in rep.doc["mismatch"]["all_signals"] if s["feature"] == "saturated_peaks")
     assert ties["detected"]
+
+
+def test_cycles_that_read_the_limit_are_censored_when_a_saturation_is_tested():
+    # a blind case (independent generator): the load cell clips at 2.36 N, so the three highest setpoints read the
+    # limit exactly at every repeat (no scatter); the soft saturation fits within 0.04 N there, but against
+    # readings with no scatter that small misfit looked like structure and the verdict was unexplained
+    case, sig, dg = _blind(78, 680647)
+    assert case.truth == ["load_cell_saturation"]
+    al = align(case.sim, case.real)
+    clipped = clipped_cycles(al, sig)
+    sp = al.cycles["setpoint_kpa"].to_numpy()
+    assert set(np.unique(sp[clipped])) == {40.0, 57.0, 83.0} and clipped[sp == 40.0].all()
+    assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["load_cell_saturation"]
+    best = dg.choice.model
+    assert structure_z(al, best.prediction, best.df) > 5.0  # all cycles, the limit's included: "structure"
+    assert dg.choice.structure_z < 3.0
+
+
+def test_a_flat_top_whose_repeats_read_above_it_is_not_a_saturated_load_cell():
+    # summaries only: the recording's mean grip flattens above 30 kPa in both; where the load cell clips, no
+    # repeat reads above the limit; where the grip itself stops rising, they keep its 12 % scatter around it
+    rng = np.random.default_rng(21)
+    sim = _sim(linear_law, rng)
+    top = 9.0
+    flat = peaks(plan(SPS, 9, rng), linear_law, rng, modify=lambda c, g: np.minimum(g, top))
+    clipped = peaks(plan(SPS, 9, rng), linear_law, rng)
+    clipped = clipped.assign(peak_force_n=np.minimum(clipped["peak_force_n"], top))
+
+    def saturation(df):
+        al = align(sim, from_frames("real", summary=summary_frame(df)))
+        return diagnose(al, locate(al)).choice.families["load_cell_saturation"].excluded
+
+    why = saturation(flat)
+    assert why is not None and "never reads above its limit" in why, why
+    assert saturation(clipped) is None
+
+
+def test_a_loss_read_from_summaries_is_not_named_a_saturation_when_repeats_read_above_its_limit():
+    # a blind case (independent generator): a constant leak, summaries on both sides; the mean grip stops rising
+    # above 30 kPa, so a load-cell clip at 7.9 N fitted the means best, while the repeats there scatter by 2 to 4 N
+    # around it, up to 14 N
+    case, _, dg = _blind(111, 680647)
+    assert case.truth == ["pressure_leak"]
+    why = dg.choice.families["load_cell_saturation"].excluded
+    assert why is not None and "never reads above its limit" in why, why
+    assert "load_cell_saturation" not in [e.name for e in dg.effects]
 
 
 def test_vacuum_overshoot_named_from_the_phase5_trace(tmp_path):

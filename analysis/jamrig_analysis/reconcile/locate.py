@@ -524,7 +524,7 @@ def saturation_signal(al: Aligned) -> Signal:
     c = al.cycles
     y = np.sort(c.loc[c["setpoint_kpa"] > VENTED_KPA, "peak_force_n"].to_numpy(dtype=np.float64))[::-1]
     noise = float(np.nanmedian(c["noise_n"])) if c["noise_n"].notna().any() else 0.0
-    sig, k, level = 0.0, 0, float("nan")
+    sig, k, level, tol = 0.0, 0, float("nan"), float("nan")
     if y.size >= 6:
         tol = max(3.0 * noise, 1e-4 * abs(y[0]), 1e-9)
         k = int(np.sum(y >= y[0] - tol))
@@ -534,7 +534,7 @@ def saturation_signal(al: Aligned) -> Signal:
             lam = (top.size - 1) * tol / spread
             sig = p_to_z(float(sps.poisson.sf(k - 2, lam)))
         level = float(y[0])
-    table = pd.DataFrame({"ties": [k], "level_n": [level]})
+    table = pd.DataFrame({"ties": [k], "level_n": [level], "tol_n": [tol]})
     desc = f"{k} gripping cycles peak within the load-cell noise of the largest peak ({level:.4g} N): {sig:.1f} sigma"
     return Signal("saturated_peaks", "force_n", sig, None, 6, None, desc, table, 1.0)
 

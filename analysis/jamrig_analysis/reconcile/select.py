@@ -18,7 +18,7 @@ nothing that fits) or, without enough data to test or with wear and a vacuum sha
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
@@ -27,7 +27,7 @@ from scipy.stats import spearmanr
 
 from jamrig_analysis.reconcile.align import VENTED_KPA, Aligned
 from jamrig_analysis.reconcile.candidates import CANDIDATES, REFERENCES, Family
-from jamrig_analysis.reconcile.context import ModelContext
+from jamrig_analysis.reconcile.context import ModelContext, State
 from jamrig_analysis.reconcile.fit import ModelFit, cross_validate, fit_model, predict
 from jamrig_analysis.reconcile.locate import (
     LOW_TAIL_Z,
@@ -71,6 +71,12 @@ SHAPED = ("membrane_stretch", "jamming_threshold")
 MONOTONE_VIOLATION_CHI2 = 25.0  # a shaped family's direction in vacuum contradicted at 5 sigma
 POWER_SHARE = 0.5  # `none` needs the power to see a change of this share of the grip at some setpoint
 UNJAMMED_RATIO = 0.6  # at the lowest gripping setpoint a threshold leaves at most this share of the grip
+SATURATION_NEAR = 0.9  # cycles a fitted saturation holds within this share of its limit ...
+SATURATION_TOL = 0.02  # ... and readings above the limit by more than this share of it (or 3 noise sigmas) ...
+SATURATION_ABOVE_MIN = 3  # ... at least this many ...
+SATURATION_ABOVE_SHARE = 0.1  # ... and this share of those cycles contradict the saturation
+SCATTER_EXCESS_Z = 5.0  # the scatter there beyond that at this significance ...
+SCATTER_EXCESS_RATIO = 4.0  # ... and this variance ratio contradicts the saturation
 
 
 @dataclass
@@ -181,9 +187,14 @@ def detection_score(fit: ModelFit, fams: dict[str, FamilyFit]) -> float:
     return _penalised_bic(fit, fams, credit=False)
 
 
-def structure_z(al: Aligned, pred: np.ndarray, df: float = 0.0, sigma_real: np.ndarray | None = None) -> float:
+def structure_z(al: Aligned, pred: np.ndarray, df: float = 0.0, sigma_real: np.ndarray | None = None,
+                keep: np.ndarray | None = None) -> float:
     """Peak-force mismatch left after a correction, in sigma (the located summary and history tests, and the
-    pooled lack-of-fit test when the recording's scatter is given)."""
+    pooled lack-of-fit test when the recording's scatter is given), over the cycles in keep (all by default)."""
+    if keep is not None and not keep.all():
+        al = replace(al, cycles=al.cycles[keep].reset_index(drop=True))
+        pred = pred[keep]
+        sigma_real = None if sigma_real is None else sigma_real[keep]
     c = al.cycles.copy()
     c["residual_n"] = c["peak_force_n"] - pred
     sub = Aligned(sim=al.sim, real=al.real, curve=al.curve, cycles=c, sim_features=al.sim_features,
@@ -191,6 +202,16 @@ def structure_z(al: Aligned, pred: np.ndarray, df: float = 0.0, sigma_real: np.n
     history = next(s for s in cycle_signals(al, c["residual_n"].to_numpy()) if s.feature == "peak_force_history")
     lof = lack_of_fit_z(al, pred, df, sigma_real) if sigma_real is not None else 0.0
     return max(summary_signal(sub).significance, history.significance, lof)
+
+
+def clipped_cycles(al: Aligned, signals: list[Signal]) -> np.ndarray:
+    """The cycles whose peak lies at the level the peaks pile up at (the ties of a detected saturated_peaks)."""
+    y = al.cycles["peak_force_n"].to_numpy(dtype=np.float64)
+    ties = next((s for s in signals if s.feature == "saturated_peaks"), None)
+    if ties is None or not ties.detected:
+        return np.zeros(y.size, dtype=bool)
+    top = ties.per_setpoint.iloc[0]
+    return (al.cycles["setpoint_kpa"].to_numpy() > VENTED_KPA) & (y >= top["level_n"] - top["tol_n"])
 
 
 def trend_z(al: Aligned, resid: np.ndarray, sigma: np.ndarray) -> float:
@@ -286,6 +307,40 @@ def direction_contradicted(ff: FamilyFit, al: Aligned) -> str | None:
         return None
     return (f"the recording's grip ratio {'falls' if rising else 'rises'} with vacuum where this effect only lets it "
             f"{'rise' if rising else 'fall'} (chi-square {violation:.0f} to the nearest monotone curve)")
+
+
+def _sensor_readings(fit: ModelFit, ctx: ModelContext, force_n: np.ndarray) -> np.ndarray:
+    """What a fitted sensor-stage form reads for each cycle's force."""
+    (term,) = fit.terms
+    st = State.start(ctx)
+    st.force_n = force_n
+    term.apply(fit.theta, ctx, st)
+    return np.asarray(st.force_n, dtype=np.float64)
+
+
+def saturation_contradicted(ff: FamilyFit, al: Aligned, ctx: ModelContext) -> str | None:
+    """Why a load-cell saturation cannot be part of any explanation: a saturating load cell never reads above
+    its limit, whatever else changes the grip (a loss only lowers what reaches it, a gain is clipped too). Repeats
+    reading above the highest reading any of its fitted forms can give (the level the peaks pile up at, where
+    they do), by more than the load cell's noise and a share of the limit, contradict it (at least
+    SATURATION_ABOVE_MIN of them and SATURATION_ABOVE_SHARE of the cycles the best form holds near its limit);
+    None when they do not."""
+    if ff.family.name != "load_cell_saturation" or ff.best is None:
+        return None
+    force_in = ctx.curve.force_n(ctx.pressure_kpa)
+    huge = np.full_like(force_in, 1e3 * max(float(force_in.max()), 1.0))
+    cap = max(float(np.max(_sensor_readings(f, ctx, huge))) for f in ff.forms if len(f.terms) == 1)
+    y = al.cycles["peak_force_n"].to_numpy(dtype=np.float64)
+    grip = (al.cycles["setpoint_kpa"] > VENTED_KPA).to_numpy()
+    near = grip & (ff.best.prediction >= SATURATION_NEAR * cap)
+    noise = float(np.nanmedian(al.cycles["noise_n"])) if al.cycles["noise_n"].notna().any() else 0.0
+    tol = max(3.0 * noise, SATURATION_TOL * cap)
+    above = grip & (y > cap + tol)
+    n_above = int(above.sum())
+    if n_above < SATURATION_ABOVE_MIN or n_above < SATURATION_ABOVE_SHARE * max(int(near.sum()), 1):
+        return None
+    return (f"{n_above} repeats read above the highest reading this saturation allows ({cap:.3g} N), by up to "
+            f"{float(np.max(y[above]) - cap):.3g} N: a saturated load cell never reads above its limit")
 
 
 def _signature_ok(ff: FamilyFit, fams: dict[str, FamilyFit], ctx: ModelContext) -> str | None:
@@ -431,7 +486,7 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
     fams = fit_families(ctx, y, sigma, signals)
     for ff in fams.values():
         if ff.excluded is None:
-            ff.excluded = direction_contradicted(ff, al)
+            ff.excluded = direction_contradicted(ff, al) or saturation_contradicted(ff, al, ctx)
         ff.signature_failed = _signature_ok(ff, fams, ctx)
     detected = [s for s in signals if s.detected]
     if not any(s.force_level for s in detected):
@@ -502,7 +557,10 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
             ok = False
             choice.reasons.append(f"{best.label} does not predict held-out setpoints/repeats better than the "
                                   "simulation")
-    choice.structure_z = structure_z(al, best.prediction, best.df, sigma_real)
+    # a cycle that reads the load cell's limit is censored (the grip reached the limit, by how much is not read):
+    # a saturation model is tested on the cycles the load cell measured
+    keep = ~clipped_cycles(al, signals) if "load_cell_saturation" in best.families else None
+    choice.structure_z = structure_z(al, best.prediction, best.df, sigma_real, keep)
     serial = abs(serial_z(al.cycles, y - best.prediction))
     if ok and serial >= SERIAL_Z:
         ok = False
