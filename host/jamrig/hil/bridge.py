@@ -6,8 +6,9 @@ command gets one JSON line on stdout. The first stdout line is {"port": PTY} onc
 
 The sensor record for a tick is sent SENSOR_LEAD_TICKS ahead of it: the harness runs tick k + 1 on readings taken
 after tick k - 1 while the plant steps on tick k's report, so the emulator and the plant run at the same time
-instead of in turn. The firmware reads its sensors one millisecond late (its own sensors lag more: the HX711
-converts for 12.5 ms); what a reading is compared against is the tick it was applied in (vacuum_log).
+instead of in turn. The firmware reads its sensors up to 2 ms after the pins moved, one tick more than in strict
+alternation (its own sensors lag more: the HX711 converts for 12.5 ms); a reading is logged under the tick it was
+applied in (vacuum_log), which is what the safety timings count from.
 """
 
 from __future__ import annotations
