@@ -46,6 +46,12 @@ DEFICIT_SAMPLES = 5  # samples before a peak whose slope says how far the sample
 DEFICIT_MIN_DIFFERENCE = 0.005
 
 
+def median_noise_n(cycles: pd.DataFrame, missing: float = float("nan")) -> float:
+    """The median load-cell noise of the cycles (`missing` where none was measured: summaries)."""
+    noise = cycles["noise_n"]
+    return float(np.nanmedian(noise)) if noise.notna().any() else missing
+
+
 def peak_sampling_deficit(t: np.ndarray, f: np.ndarray, lift: np.ndarray, k: int) -> float:
     """How far a lift's highest sample falls short of the force's true peak, as a share of it.
 
@@ -348,7 +354,7 @@ def sim_curve(sim: CampaignData, real: CampaignData | None = None) -> SimCurve:
     std_eff = np.where(cnt.to_numpy() > 1, std.to_numpy(), pooled if np.isfinite(pooled) else 0.0)
     sp = mean.index.to_numpy(dtype=np.float64)
     m = mean.to_numpy(dtype=np.float64)
-    noise = float(np.nanmedian(sim.cycles["noise_n"])) if sim.cycles["noise_n"].notna().any() else float("nan")
+    noise = median_noise_n(sim.cycles)
     std_model = scatter_model(sp, m, std_eff, cnt.to_numpy(), noise) if np.all(cnt.to_numpy() > 1) else std_eff
     sem = std_model / np.sqrt(cnt.to_numpy())
     cov = np.diag(sem**2)
@@ -393,7 +399,7 @@ def cycle_sigma(al: Aligned, with_sim: bool = True) -> np.ndarray:
     c = al.cycles
     g = c.groupby("setpoint_kpa", sort=True)["peak_force_n"]
     mean, std, cnt = g.mean(), g.std(ddof=1), g.count()
-    noise = float(np.nanmedian(c["noise_n"])) if c["noise_n"].notna().any() else float("nan")
+    noise = median_noise_n(c)
     raw = std.to_numpy(dtype=np.float64)
     pooled = float(np.nanmedian(raw)) if np.isfinite(raw).any() else max(noise, 1e-3) if np.isfinite(noise) else 1.0
     raw = np.where(np.isfinite(raw), raw, pooled)

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
-from jamrig_analysis.reconcile.align import VENTED_KPA, Aligned, cycle_sigma
+from jamrig_analysis.reconcile.align import VENTED_KPA, Aligned, cycle_sigma, median_noise_n
 from jamrig_analysis.reconcile.gp import fit_gp, noise_covariance
 
 Z_CAP = 40.0
@@ -209,7 +209,7 @@ def _setpoint_errors(al: Aligned) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
     s = g["peak_force_n"].std(ddof=1).to_numpy()
     pooled = al.repeat_std_n if np.isfinite(al.repeat_std_n) else 0.0
     s = np.where(np.isfinite(s) & (n > 1), s, pooled)
-    noise_floor = float(np.nanmedian(c["noise_n"])) if c["noise_n"].notna().any() else 0.0
+    noise_floor = median_noise_n(c, 0.0)
     s = np.maximum(s, max(noise_floor, 1e-6))
     sp = g["residual_n"].mean().index.to_numpy()
     return sp, n, s**2 / n, al.curve.cov_at(sp)
@@ -523,7 +523,7 @@ def saturation_signal(al: Aligned) -> Signal:
     A saturated load cell (or amplifier) reads its limit for every grip that exceeds it."""
     c = al.cycles
     y = np.sort(c.loc[c["setpoint_kpa"] > VENTED_KPA, "peak_force_n"].to_numpy(dtype=np.float64))[::-1]
-    noise = float(np.nanmedian(c["noise_n"])) if c["noise_n"].notna().any() else 0.0
+    noise = median_noise_n(c, 0.0)
     sig, k, level, tol = 0.0, 0, float("nan"), float("nan")
     if y.size >= 6:
         tol = max(3.0 * noise, 1e-4 * abs(y[0]), 1e-9)

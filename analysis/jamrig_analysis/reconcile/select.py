@@ -25,7 +25,7 @@ import pandas as pd
 from scipy.optimize import isotonic_regression
 from scipy.stats import spearmanr
 
-from jamrig_analysis.reconcile.align import VENTED_KPA, Aligned
+from jamrig_analysis.reconcile.align import VENTED_KPA, Aligned, median_noise_n
 from jamrig_analysis.reconcile.candidates import CANDIDATES, REFERENCES, Family
 from jamrig_analysis.reconcile.context import ModelContext, State
 from jamrig_analysis.reconcile.fit import ModelFit, cross_validate, fit_model, predict
@@ -75,8 +75,6 @@ SATURATION_NEAR = 0.9  # cycles a fitted saturation holds within this share of i
 SATURATION_TOL = 0.02  # ... and readings above the limit by more than this share of it (or 3 noise sigmas) ...
 SATURATION_ABOVE_MIN = 3  # ... at least this many ...
 SATURATION_ABOVE_SHARE = 0.1  # ... and this share of those cycles contradict the saturation
-SCATTER_EXCESS_Z = 5.0  # the scatter there beyond that at this significance ...
-SCATTER_EXCESS_RATIO = 4.0  # ... and this variance ratio contradicts the saturation
 
 
 @dataclass
@@ -195,11 +193,9 @@ def structure_z(al: Aligned, pred: np.ndarray, df: float = 0.0, sigma_real: np.n
         al = replace(al, cycles=al.cycles[keep].reset_index(drop=True))
         pred = pred[keep]
         sigma_real = None if sigma_real is None else sigma_real[keep]
-    c = al.cycles.copy()
-    c["residual_n"] = c["peak_force_n"] - pred
-    sub = Aligned(sim=al.sim, real=al.real, curve=al.curve, cycles=c, sim_features=al.sim_features,
-                  excluded_setpoints_kpa=al.excluded_setpoints_kpa, repeat_std_n=al.repeat_std_n)
-    history = next(s for s in cycle_signals(al, c["residual_n"].to_numpy()) if s.feature == "peak_force_history")
+    resid = al.cycles["peak_force_n"].to_numpy(dtype=np.float64) - pred
+    sub = replace(al, cycles=al.cycles.assign(residual_n=resid))
+    history = next(s for s in cycle_signals(al, resid) if s.feature == "peak_force_history")
     lof = lack_of_fit_z(al, pred, df, sigma_real) if sigma_real is not None else 0.0
     return max(summary_signal(sub).significance, history.significance, lof)
 
@@ -333,8 +329,7 @@ def saturation_contradicted(ff: FamilyFit, al: Aligned, ctx: ModelContext) -> st
     y = al.cycles["peak_force_n"].to_numpy(dtype=np.float64)
     grip = (al.cycles["setpoint_kpa"] > VENTED_KPA).to_numpy()
     near = grip & (ff.best.prediction >= SATURATION_NEAR * cap)
-    noise = float(np.nanmedian(al.cycles["noise_n"])) if al.cycles["noise_n"].notna().any() else 0.0
-    tol = max(3.0 * noise, SATURATION_TOL * cap)
+    tol = max(3.0 * median_noise_n(al.cycles, 0.0), SATURATION_TOL * cap)
     above = grip & (y > cap + tol)
     n_above = int(above.sum())
     if n_above < SATURATION_ABOVE_MIN or n_above < SATURATION_ABOVE_SHARE * max(int(near.sum()), 1):
