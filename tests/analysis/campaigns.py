@@ -72,11 +72,13 @@ def traces(
     stiffness_n_per_mm: float = 4.0,
     clip_n: float | None = None,
     overshoot_kpa: np.ndarray | None = None,
+    lift_drop_kpa: np.ndarray | None = None,
     vented_reading_kpa: float = 0.0,
     noise_n: float = 0.005,
     gauge_noise_kpa: float = 0.08,
 ) -> pd.DataFrame:
-    """Six-phase traces whose lift rises at stiffness x speed to each cycle's peak_force_n, then lets go."""
+    """Six-phase traces whose lift rises at stiffness x speed to each cycle's peak_force_n, then lets go; with
+    lift_drop_kpa the vacuum falls that much (per cycle) while the lift pulls, in proportion to the pull."""
     parts = []
     for i, row in enumerate(df.itertuples(index=False)):
         sp, peak = float(row.setpoint_kpa), float(row.peak_force_n)
@@ -98,6 +100,7 @@ def traces(
         p[m5] = rise + bump if sp > 0.5 else 0.0
         p[ph == 6] = sp
         f = np.zeros(t.size)
+        drop = 0.0 if lift_drop_kpa is None else float(lift_drop_kpa[i])
         f[ph == 4] = -np.maximum(pos[ph == 4] - 8.0, 0.0) * 1.5
         f[m5] = -3.0
         m6 = ph == 6
@@ -106,6 +109,9 @@ def traces(
         f6 = np.where(pull < peak, np.maximum(pull, 0.0), 0.0)
         f6[np.argmax(pull >= peak) if (pull >= peak).any() else -1] = peak
         f[m6] = f6
+        if drop:
+            lost = np.maximum.accumulate(f6) / max(peak, 1e-6)
+            p[m6] = sp - drop * np.clip(lost, 0.0, 1.0)
         f = f + rng.normal(0.0, noise_n, t.size)
         if clip_n is not None:
             f = np.minimum(f, clip_n)

@@ -21,6 +21,10 @@ TRACE_ALPHA_Z = 5.0
 ZERO_REFERENCED_ALPHA_Z = 4.0
 ZERO_REFERENCED = frozenset({"pressure_drop_kpa", "vented_pressure_kpa", "pre_force_slope_n_per_s",
                              "post_release_force_n", "overshoot_kpa"})
+# ... and of those, the ones read where no grip acts at all: without a mismatch their repeat scatter is the
+# instrument's, alike at every setpoint, so it is also pooled over the setpoints (the load cell after the release
+# is not one: where the grip lets go sets how much of the lift is left to read it)
+POOLED_SCATTER = ZERO_REFERENCED - {"post_release_force_n"}
 CYCLE_ALPHA_Z = 3.5
 # shares of the peak-force false-alarm budget (pooled: the lack-of-fit test with the pooled scatter model)
 LOOK_WEIGHTS = {"omnibus": 0.15, "pooled": 0.15, "gp": 0.2, "gain": 0.35, "trend": 0.15}
@@ -425,14 +429,15 @@ def cycle_signals(al: Aligned, residual: np.ndarray | None = None) -> list[Signa
 
 def _sim_reference_at(
     sims: pd.DataFrame, feature: str, sim_sp: np.ndarray, sp: float, floor: float
-) -> tuple[float, float, float] | None:
-    """(mean, variance of the mean, dof) of the simulation's feature at setpoint sp: its own cycles there, else
-    interpolated between the two simulated setpoints around it; None outside the simulated range."""
+) -> tuple[float, float, float, float] | None:
+    """(mean, variance of the mean, dof, variance factor) of the simulation's feature at setpoint sp: its own
+    cycles there, else interpolated between the two simulated setpoints around it; None outside the simulated
+    range. The variance factor times a per-cycle variance is the variance of that mean (1 / cycles there)."""
 
-    def at(x: float) -> tuple[float, float, float]:
+    def at(x: float) -> tuple[float, float, float, float]:
         w = sims.loc[np.isclose(sims["setpoint_kpa"], x), feature].to_numpy()
         sd = max(float(np.std(w, ddof=1)) if w.size > 1 else 0.0, floor)
-        return float(np.mean(w)), sd**2 / w.size, float(max(w.size - 1, 1))
+        return float(np.mean(w)), sd**2 / w.size, float(max(w.size - 1, 1)), 1.0 / w.size
 
     hit = np.flatnonzero(np.isclose(sim_sp, sp))
     if hit.size:
@@ -440,9 +445,21 @@ def _sim_reference_at(
     if sim_sp.size < 2 or sp < sim_sp[0] or sp > sim_sp[-1]:
         return None
     j = int(np.searchsorted(sim_sp, sp)) - 1
-    (m0, v0, d0), (m1, v1, d1) = at(float(sim_sp[j])), at(float(sim_sp[j + 1]))
+    (m0, v0, d0, f0), (m1, v1, d1, f1) = at(float(sim_sp[j])), at(float(sim_sp[j + 1]))
     a = (sp - sim_sp[j]) / (sim_sp[j + 1] - sim_sp[j])
-    return (1 - a) * m0 + a * m1, (1 - a) ** 2 * v0 + a**2 * v1, min(d0, d1)
+    return (1 - a) * m0 + a * m1, (1 - a) ** 2 * v0 + a**2 * v1, min(d0, d1), (1 - a) ** 2 * f0 + a**2 * f1
+
+
+def _pooled_variance(df: pd.DataFrame, feature: str, floor: float) -> tuple[float, float]:
+    """(per-cycle variance, dof) of a feature pooled over its setpoints' repeats (each setpoint's own mean
+    removed, its SD floored at the resolution)."""
+    ss, dof = 0.0, 0
+    for _, g in df.groupby("setpoint_kpa"):
+        v = g[feature].to_numpy(dtype=np.float64)
+        if v.size > 1:
+            ss += (v.size - 1) * max(float(np.var(v, ddof=1)), floor**2)
+            dof += v.size - 1
+    return (ss / dof, float(dof)) if dof else (floor**2, 1.0)
 
 
 def _logged(df: pd.DataFrame, feature: str) -> pd.DataFrame:
@@ -452,16 +469,18 @@ def _logged(df: pd.DataFrame, feature: str) -> pd.DataFrame:
     return out
 
 
-def _with_common_shift(omnibus_z: float, z: np.ndarray) -> float:
+def _with_common_shift(omnibus_z: float, z: np.ndarray, pooled_z: float | None = None) -> float:
     """The omnibus chi-square's significance and Stouffer's (sum z / sqrt k, two-sided) of the same per-setpoint
     scores, under half the false-alarm budget each: a trace signature moves a feature the same way at every
     setpoint (a leak's drop, an overshoot, an offset in the gauge), which the omnibus test dilutes over k degrees
-    of freedom and a common shift does not."""
+    of freedom and a common shift does not. With pooled_z (the omnibus test on the pooled repeat scatter) the
+    budget is split in three."""
     if z.size < 2:
         return omnibus_z
-    p_omni = float(sps.norm.sf(omnibus_z))
-    p_shift = float(2.0 * sps.norm.sf(abs(float(np.sum(z))) / np.sqrt(z.size)))
-    return p_to_z(min(1.0, 2.0 * min(p_omni, p_shift)))
+    ps = [float(sps.norm.sf(omnibus_z)), float(2.0 * sps.norm.sf(abs(float(np.sum(z))) / np.sqrt(z.size)))]
+    if pooled_z is not None:
+        ps.append(float(sps.norm.sf(pooled_z)))
+    return p_to_z(min(1.0, len(ps) * min(ps)))
 
 
 def trace_signal(al: Aligned, feature: str) -> Signal | None:
@@ -490,20 +509,34 @@ def trace_signal(al: Aligned, feature: str) -> Signal | None:
             ref_var = _sim_reference_at(sims, feature, sim_sp, float(sp), floor)
             if ref_var is None:
                 continue  # outside the simulated setpoints with this feature: nothing to compare with
-            ref, vs, dof_s = ref_var
+            ref, vs, dof_s, factor = ref_var
             vr = s**2 / n
             dof = (vr + vs) ** 2 / (vr**2 / max(n - 1, 1) + vs**2 / max(dof_s, 1.0))
         else:
             ref = float(absolute if absolute is not None else 0.0)
-            vr, vs = s**2 / n, 0.0
+            vr, vs, factor = s**2 / n, 0.0, 0.0
             dof = max(n - 1, 1)
         diff = float(np.mean(v) - ref)
-        rows.append((float(sp), diff, np.sqrt(vr + vs), dof))
+        rows.append((float(sp), diff, np.sqrt(vr + vs), dof, n, factor, vr, vs))
     if not rows:
         return None
-    tab = pd.DataFrame(rows, columns=["setpoint_kpa", "difference", "se", "dof"])
+    tab = pd.DataFrame(rows, columns=["setpoint_kpa", "difference", "se", "dof", "n", "factor", "vr", "vs"])
     sig, z = _combine_t(tab["difference"].to_numpy() / tab["se"].to_numpy(), tab["dof"].to_numpy())
-    sig = _with_common_shift(sig, z)
+    pooled_z = None
+    if feature in POOLED_SCATTER and len(tab) >= 2:
+        # the pooled scatter has the degrees of freedom of every repeat where each setpoint has a few; a setpoint
+        # whose own scatter is larger keeps its own (an erratic reading there is not made significant)
+        var_r, dof_r = _pooled_variance(real, feature, floor)
+        a = np.maximum(var_r / tab["n"].to_numpy(dtype=np.float64), tab["vr"].to_numpy())
+        if sims is not None:
+            var_s, dof_s = _pooled_variance(sims, feature, floor)
+            b = np.maximum(var_s * tab["factor"].to_numpy(dtype=np.float64), tab["vs"].to_numpy())
+            dof_p = (a + b) ** 2 / (a**2 / dof_r + b**2 / dof_s)
+        else:
+            b, dof_p = np.zeros_like(a), np.full_like(a, dof_r)
+        pooled_z, _ = _combine_t(tab["difference"].to_numpy() / np.sqrt(a + b), dof_p)
+    sig = _with_common_shift(sig, z, pooled_z)
+    tab = tab.drop(columns=["n", "factor", "vr", "vs"])
     tab["z"] = z
     worst = int(np.argmax(np.abs(z)))
     ref_name = "simulation" if sims is not None else "its physical zero"

@@ -1,0 +1,78 @@
+"""Trace-feature signals read against a physical zero: the pooled repeat scatter (campaigns built here from the
+rig's description, not by jamrig.sim)."""
+
+import numpy as np
+from campaigns import SPS, linear_law, peaks, plan, traces
+
+from jamrig.bench.reconcile_accuracy import independent_case
+from jamrig_analysis.io import from_frames
+from jamrig_analysis.reconcile.align import align
+from jamrig_analysis.reconcile.diagnose import diagnose
+from jamrig_analysis.reconcile.locate import detection_level, locate, trace_signal
+
+DROP = "pressure_drop_kpa"
+
+
+def _drop_signal(drop_of, seed: int, repeats: int = 5):
+    """The pressure-drop signal of a recording whose lift loses drop_of(cycles, rng) kPa per cycle, against a
+    simulation that loses none."""
+    rng = np.random.default_rng(seed)
+    sim = peaks(plan(SPS, 3, rng, "as_written"), linear_law, rng, scatter_rel=0.08)
+    real = peaks(plan(SPS, repeats, rng), linear_law, rng)
+    al = align(from_frames("sim", traces=traces(sim, rng)),
+               from_frames("real", traces=traces(real, rng, lift_drop_kpa=drop_of(real, rng))))
+    return trace_signal(al, DROP)
+
+
+def _top_two(real, rng):
+    # a leak while the lift pulls: the vacuum lost grows with the pull (scatter 25 %), only where the grip is high
+    sp = real["setpoint_kpa"].to_numpy()
+    mean = np.select([sp == 70.0, sp == 60.0], [2.0, 0.8], 0.0)
+    return mean * np.exp(rng.normal(0.0, 0.25, sp.size))
+
+
+def test_a_drop_at_the_top_setpoints_is_found_on_the_pooled_scatter():
+    # 5 repeats: each setpoint's own scatter has 4 degrees of freedom, too few for a t-test to reach the level at
+    # any one of them; the gauge's scatter, alike at every setpoint, pooled over all 8 has 32
+    s = _drop_signal(_top_two, 3)
+    level = detection_level(DROP)
+    assert s.detected and s.direction > 0, s.description
+    assert float(np.abs(s.per_setpoint["z"]).max()) < level  # no setpoint alone
+    assert set(s.pressure_kpa or []) <= {60.0, 70.0}
+
+
+def test_an_erratic_drop_keeps_its_own_scatter():
+    # a blind case (independent generator): a sharp jamming threshold at 50 kPa and no leak. Below it the bag
+    # holds nothing, the "peak" is the load cell's noise and falls anywhere in the lift, after the vent in some
+    # cycles: the drop reads 0 or the whole vacuum. Against the pooled scatter, which those setpoints dominate,
+    # 42 kPa read as a drop at 4.2 sigma; against its own scatter it is 2.5 sigma
+    case = independent_case(60, 904941)
+    assert case.truth == ["jamming_threshold"]
+    al = align(case.sim, case.real)
+    sig = locate(al)
+    drop = next(s for s in sig if s.feature == DROP)
+    tab = drop.per_setpoint.set_index("setpoint_kpa")
+    assert tab.loc[42.0, "difference"] > 10.0 and tab.loc[42.0, "se"] > 3.0
+    assert not drop.detected, drop.description
+    assert [e.name for e in diagnose(al, sig).effects] == ["jamming_threshold"]
+
+
+def test_no_drop_no_detection_on_the_pooled_scatter():
+    # without a drop the gauge's scatter is alike at every setpoint and the pooled test is exact: in 20 campaigns
+    # none reaches the 4-sigma level (a false alarm in 3e-5 of campaigns)
+    sig = [_drop_signal(lambda real, rng: np.zeros(len(real)), seed).significance for seed in range(20)]
+    assert max(sig) < detection_level(DROP)
+
+
+def test_a_leak_seen_only_in_the_lift_vacuum_is_named():
+    # a blind case (independent generator): a leak in proportion to the pull, whose vacuum drop shows at the two
+    # highest setpoints only (9 kPa at 70 kPa, t = 13 on 4 degrees of freedom) and whose peak force moves within
+    # scatter; read against each setpoint's own scatter it was 3.2 sigma and the verdict was `none`
+    case = independent_case(12, 183560)
+    assert case.truth == ["pressure_leak"]
+    al = align(case.sim, case.real)
+    sig = locate(al)
+    drop = next(s for s in sig if s.feature == DROP)
+    assert drop.detected and set(drop.pressure_kpa or []) <= {60.0, 70.0}, drop.description
+    dg = diagnose(al, sig)
+    assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["pressure_leak"]
