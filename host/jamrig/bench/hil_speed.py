@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -35,26 +36,36 @@ def safety_figures(heartbeat_timeout_ms: int = 500) -> list[Figure]:
     return out
 
 
-def smoke_figures() -> list[Figure]:
+def smoke_figures(runs: int = 3) -> list[Figure]:
+    """The reduced smoke campaign over the HIL backend, `runs` times: median emulator speed and wall time (the
+    emulator shares the machine with the host, so one run reads whatever else the machine did meanwhile)."""
     from jamrig.campaign.runner import run_campaign
 
-    held: dict[str, object] = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        result = run_campaign(SMOKE, Path(tmp) / "smoke-hil.h5", backend="hil", seed=0,
-                              on_session=lambda s: held.setdefault("s", s))
-        wall = time.perf_counter() - t0
-    stats = held["s"].rig.sim.stats()  # type: ignore[attr-defined]
-    speed = float(stats["speed"])
+    speeds, walls, emulated, ended = [], [], [], []
+    for _ in range(runs):
+        held: dict[str, object] = {}
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            result = run_campaign(SMOKE, Path(tmp) / "smoke-hil.h5", backend="hil", seed=0,
+                                  on_session=lambda s, held=held: held.setdefault("s", s))
+            walls.append(time.perf_counter() - t0)
+        stats = held["s"].rig.sim.stats()  # type: ignore[attr-defined]
+        speeds.append(float(stats["speed"]))
+        emulated.append(float(stats["emulated_s"]))
+        ended.append(result.ended)
+    speed, wall = statistics.median(speeds), statistics.median(walls)
     cap = default_max_speed()
+    spread = f"runs {min(speeds):.2f}-{max(speeds):.2f}"
     return [
         Figure("HIL emulator speed (firmware in simavr + plant bridge)", speed, "emulated s / wall s",
                "target 3x real time", 3.0, ">= 3", met=at_least(speed, 3.0),
-               note=f"{stats['emulated_s']:.1f} emulated s over the reduced smoke campaign; held to at most "
-                    f"{cap:g}x so that the host's wall-clock keepalive feeds the default watchdog"),
+               note=f"median of {runs} runs ({spread}) of {statistics.median(emulated):.1f} emulated s, the reduced "
+                    f"smoke campaign; held to at most {cap:g}x so that the host's wall-clock keepalive feeds the "
+                    "default watchdog"),
         Figure("HIL reduced smoke campaign, 2 setpoints x 2 repeats", wall, "s (wall)",
-               "its emulated duration", float(stats["emulated_s"]), met=result.ended == "complete",
-               note=f"tests/hil/smoke-hil.toml via --backend hil incl. build check and connect; ended {result.ended}"),
+               "its emulated duration", statistics.median(emulated), met=all(e == "complete" for e in ended),
+               note=f"median of {runs} runs of tests/hil/smoke-hil.toml via --backend hil incl. build check and "
+                    f"connect; ended {', '.join(sorted(set(ended)))}"),
     ]
 
 
