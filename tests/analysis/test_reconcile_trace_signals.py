@@ -24,6 +24,15 @@ def _drop_signal(drop_of, seed: int, repeats: int = 5):
     return trace_signal(al, DROP)
 
 
+def _blind_drop(index: int, seed: int, truth: list[str]):
+    """A case of the independent generator (its truth checked), aligned, its located signals and its drop."""
+    case = independent_case(index, seed)
+    assert case.truth == truth
+    al = align(case.sim, case.real)
+    sig = locate(al)
+    return al, sig, next(s for s in sig if s.feature == DROP)
+
+
 def _top_two(real, rng):
     # a leak while the lift pulls: the vacuum lost grows with the pull (scatter 25 %), only where the grip is high
     sp = real["setpoint_kpa"].to_numpy()
@@ -46,11 +55,7 @@ def test_an_erratic_drop_keeps_its_own_scatter():
     # holds nothing, the "peak" is the load cell's noise and falls anywhere in the lift, after the vent in some
     # cycles: the drop reads 0 or the whole vacuum. Against the pooled scatter, which those setpoints dominate,
     # 42 kPa read as a drop at 4.2 sigma; against its own scatter it is 2.5 sigma
-    case = independent_case(60, 904941)
-    assert case.truth == ["jamming_threshold"]
-    al = align(case.sim, case.real)
-    sig = locate(al)
-    drop = next(s for s in sig if s.feature == DROP)
+    al, sig, drop = _blind_drop(60, 904941, ["jamming_threshold"])
     tab = drop.per_setpoint.set_index("setpoint_kpa")
     assert tab.loc[42.0, "difference"] > 10.0 and tab.loc[42.0, "se"] > 3.0
     assert not drop.detected, drop.description
@@ -68,11 +73,7 @@ def test_a_leak_seen_only_in_the_lift_vacuum_is_named():
     # a blind case (independent generator): a leak in proportion to the pull, whose vacuum drop shows at the two
     # highest setpoints only (9 kPa at 70 kPa, t = 13 on 4 degrees of freedom) and whose peak force moves within
     # scatter; read against each setpoint's own scatter it was 3.2 sigma and the verdict was `none`
-    case = independent_case(12, 183560)
-    assert case.truth == ["pressure_leak"]
-    al = align(case.sim, case.real)
-    sig = locate(al)
-    drop = next(s for s in sig if s.feature == DROP)
+    al, sig, drop = _blind_drop(12, 183560, ["pressure_leak"])
     assert drop.detected and set(drop.pressure_kpa or []) <= {60.0, 70.0}, drop.description
     dg = diagnose(al, sig)
     assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["pressure_leak"]

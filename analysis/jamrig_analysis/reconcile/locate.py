@@ -520,23 +520,24 @@ def trace_signal(al: Aligned, feature: str) -> Signal | None:
         rows.append((float(sp), diff, np.sqrt(vr + vs), dof, n, factor, vr, vs))
     if not rows:
         return None
-    tab = pd.DataFrame(rows, columns=["setpoint_kpa", "difference", "se", "dof", "n", "factor", "vr", "vs"])
+    cols = np.array(rows, dtype=np.float64)
+    tab = pd.DataFrame(cols[:, :4], columns=["setpoint_kpa", "difference", "se", "dof"])
+    n_real, factor_sim, var_real, var_sim = cols[:, 4:].T  # repeats, sim variance factor, variances of the means
     sig, z = _combine_t(tab["difference"].to_numpy() / tab["se"].to_numpy(), tab["dof"].to_numpy())
     pooled_z = None
     if feature in POOLED_SCATTER and len(tab) >= 2:
         # the pooled scatter has the degrees of freedom of every repeat where each setpoint has a few; a setpoint
         # whose own scatter is larger keeps its own (an erratic reading there is not made significant)
         var_r, dof_r = _pooled_variance(real, feature, floor)
-        a = np.maximum(var_r / tab["n"].to_numpy(dtype=np.float64), tab["vr"].to_numpy())
+        a = np.maximum(var_r / n_real, var_real)
         if sims is not None:
             var_s, dof_s = _pooled_variance(sims, feature, floor)
-            b = np.maximum(var_s * tab["factor"].to_numpy(dtype=np.float64), tab["vs"].to_numpy())
+            b = np.maximum(var_s * factor_sim, var_sim)
             dof_p = (a + b) ** 2 / (a**2 / dof_r + b**2 / dof_s)
         else:
             b, dof_p = np.zeros_like(a), np.full_like(a, dof_r)
         pooled_z, _ = _combine_t(tab["difference"].to_numpy() / np.sqrt(a + b), dof_p)
     sig = _with_common_shift(sig, z, pooled_z)
-    tab = tab.drop(columns=["n", "factor", "vr", "vs"])
     tab["z"] = z
     worst = int(np.argmax(np.abs(z)))
     ref_name = "simulation" if sims is not None else "its physical zero"
