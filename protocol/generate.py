@@ -96,15 +96,17 @@ def py_pack_expr(s: sch.Schema, fields: list[sch.Field]) -> str:
 
 
 def py_build_expr(s: sch.Schema, fields: list[sch.Field], values: str, start: int = 0) -> tuple[str, int]:
+    """The constructor arguments from the unpacked tuple, positional in field order (the host decodes every frame
+    through these, and keyword arguments cost a frozen dataclass more to bind)."""
     parts = []
     i = start
     for f in fields:
         if f.type:
-            parts.append(f"{f.name}={values}[{i}]")
+            parts.append(f"{values}[{i}]")
             i += 1
         elif f.struct:
             inner, i = py_build_expr(s, s.structs[f.struct].fields, values, i)
-            parts.append(f"{f.name}={f.struct}({inner})")
+            parts.append(f"{f.struct}({inner})")
     return ", ".join(parts), i
 
 
@@ -228,7 +230,7 @@ def gen_python(s: sch.Schema) -> str:
                 f"        if rest < 0 or rest % {item}.SIZE or rest // {item}.SIZE > cls.MAX_ITEMS:",
                 "            raise LengthError(len(p))",
                 "        v = cls._S.unpack_from(p)",
-                f"        return cls({build}, {tail.name}=Records({item}, p[n:]))",
+                f"        return cls({build}, Records({item}, p[n:]))",
             ]
         else:
             o += [
@@ -236,7 +238,7 @@ def gen_python(s: sch.Schema) -> str:
                 "        if len(p) < n or len(p) - n > cls.MAX_ITEMS:",
                 "            raise LengthError(len(p))",
                 "        v = cls._S.unpack_from(p)",
-                f'        return cls({build}, {tail.name}=p[n:].decode("latin-1"))',
+                f'        return cls({build}, p[n:].decode("latin-1"))',
             ]
         o += [""]
     names = ", ".join(camel(m.name) for m in s.messages)

@@ -8,7 +8,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import serial
 
@@ -30,9 +30,8 @@ class SerialLike(Protocol):
     def in_waiting(self) -> int: ...
 
 
-@dataclass(frozen=True, slots=True)
-class Received:
-    """A device-initiated frame (stream or event) with its host arrival time."""
+class Received(NamedTuple):
+    """A device-initiated frame (stream or event) with its host arrival time (a named tuple: one per frame)."""
 
     frame: Frame
     host_t_s: float
@@ -294,7 +293,7 @@ class Link:
                 continue
             now = time.monotonic()
             self.last_rx_host_t_s = now
-            self.stats.add(bytes_in=len(chunk))
+            frames: list[Frame] = []
             for item in reassembler.feed(chunk):
                 if isinstance(item, FrameError):
                     if item.kind == "bad_crc":
@@ -304,8 +303,12 @@ class Link:
                     elif item.kind != "empty":
                         self.stats.add(framing_errors=1)
                     continue
-                self.stats.add(frames_ok=1)
-                self._dispatch(item, now)
+                frames.append(item)
+            # the chunk's counts in one update, before any of its frames is handed on
+            samples = sum(len(f.message.samples) for f in frames if isinstance(f.message, m.Samples))
+            self.stats.add(bytes_in=len(chunk), frames_ok=len(frames), samples=samples)
+            for frame in frames:
+                self._dispatch(frame, now)
 
     def _dispatch(self, frame: Frame, now: float) -> None:
         msg = frame.message
@@ -347,7 +350,8 @@ class Link:
             self.first_sample_counter = msg.first_counter
         self._next_sample = (msg.first_counter + n) & 0xFFFFFFFF
         dropped = msg.dropped_total - self._dropped_base - self.stats.device_dropped
-        self.stats.add(samples=n, device_dropped=max(0, dropped))
+        if dropped > 0:
+            self.stats.add(device_dropped=dropped)  # the samples themselves are counted with their chunk
 
     def _count_event(self, seq: int) -> None:
         if self._next_event_seq is not None:

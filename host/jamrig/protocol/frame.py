@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import binascii
 from collections.abc import Iterator
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from cobs import cobs
 
@@ -12,6 +12,7 @@ from jamrig.protocol import messages as m
 
 DELIMITER = b"\x00"
 MAX_ENCODED = m.MAX_WIRE - 1  # COBS bytes before the delimiter
+HEADER_BYTES = m.HEADER_BYTES
 
 
 def crc16(data: bytes) -> int:
@@ -29,9 +30,8 @@ class FrameError(ValueError):
         self.kind = kind
 
 
-@dataclass(frozen=True, slots=True)
-class Frame:
-    """A decoded frame: sequence number and message."""
+class Frame(NamedTuple):
+    """A decoded frame: sequence number and message (a named tuple: the reader thread makes one per frame)."""
 
     seq: int
     message: m.Message
@@ -47,8 +47,7 @@ def encode_frame(message: m.Message, seq: int, version: int = m.PROTOCOL_VERSION
     return cobs.encode(raw) + DELIMITER
 
 
-@dataclass(frozen=True, slots=True)
-class RawFrame:
+class RawFrame(NamedTuple):
     """A frame that passed COBS and CRC: its header fields, payload and CRC bytes, not yet a message."""
 
     version: int
@@ -70,10 +69,11 @@ def split_body(encoded: bytes) -> RawFrame:
         raise FrameError("bad_cobs", str(exc)) from None
     if len(raw) < m.HEADER_BYTES + m.CRC_BYTES:
         raise FrameError("truncated", f"{len(raw)} bytes")
-    body, crc = raw[:-2], int.from_bytes(raw[-2:], "little")
-    if crc16(body) != crc:
+    body, crc_bytes = raw[:-2], raw[-2:]
+    crc = int.from_bytes(crc_bytes, "little")
+    if binascii.crc_hqx(body, 0xFFFF) != crc:  # crc16(body), without the call: every received frame comes here
         raise FrameError("bad_crc", f"got 0x{crc:04X}, computed 0x{crc16(body):04X}")
-    return RawFrame(body[0], body[1], body[2], bytes(body[m.HEADER_BYTES :]), bytes(raw[-2:]))
+    return RawFrame(body[0], body[1], body[2], body[HEADER_BYTES:], crc_bytes)
 
 
 def decode_raw(raw: RawFrame) -> Frame:
@@ -157,10 +157,10 @@ class FrameReassembler:
 
     def feed(self, chunk: bytes) -> Iterator[Frame | FrameError]:
         for item in self._split.feed(chunk):
-            if isinstance(item, FrameError):
+            if isinstance(item, RawFrame):
+                try:
+                    yield decode_raw(item)
+                except FrameError as err:
+                    yield err
+            else:
                 yield item
-                continue
-            try:
-                yield decode_raw(item)
-            except FrameError as err:
-                yield err

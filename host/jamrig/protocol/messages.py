@@ -226,7 +226,7 @@ class Hello:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(schema_hash=v[0])
+        return cls(v[0])
 
 
 @dataclass(frozen=True, slots=True)
@@ -275,7 +275,7 @@ class SetConfig:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(config=DeviceConfig(steps_per_mm=v[0], max_speed_um_s=v[1], accel_um_s2=v[2], travel_um=v[3], home_speed_um_s=v[4], max_vacuum_pa=v[5], pressure_tolerance_pa=v[6], pressure_timeout_ms=v[7], heartbeat_timeout_ms=v[8], sample_rate_hz=v[9], load_counts_per_n=v[10], load_rated_n=v[11], hx711_rate_hz=v[12]))
+        return cls(DeviceConfig(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11], v[12]))
 
 
 @dataclass(frozen=True, slots=True)
@@ -348,7 +348,7 @@ class Move:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(target_um=v[0], speed_um_s=v[1])
+        return cls(v[0], v[1])
 
 
 @dataclass(frozen=True, slots=True)
@@ -374,7 +374,7 @@ class SetVacuum:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(target_pa=v[0])
+        return cls(v[0])
 
 
 @dataclass(frozen=True, slots=True)
@@ -423,7 +423,7 @@ class RunCycle:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(params=CycleParams(target_vacuum_pa=v[0], down_speed_um_s=v[1], lift_speed_um_s=v[2], approach_travel_um=v[3], lift_travel_um=v[4], settle_ms=v[5], conditioning_pa=v[6], conditioning_pulses=v[7], reapply_count=v[8], cycle_id=v[9]))
+        return cls(CycleParams(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9]))
 
 
 @dataclass(frozen=True, slots=True)
@@ -564,7 +564,7 @@ class Ack:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(command_id=v[0])
+        return cls(v[0])
 
 
 @dataclass(frozen=True, slots=True)
@@ -591,7 +591,7 @@ class Nak:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(command_id=v[0], error=v[1])
+        return cls(v[0], v[1])
 
 
 @dataclass(frozen=True, slots=True)
@@ -627,7 +627,7 @@ class Info:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(protocol_version=v[0], schema_hash=v[1], fw_major=v[2], fw_minor=v[3], fw_patch=v[4], device_kind=v[5], build_flags=v[6], max_vacuum_pa=v[7], travel_um=v[8], max_sample_rate_hz=v[9], samples_per_frame=v[10])
+        return cls(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10])
 
 
 @dataclass(frozen=True, slots=True)
@@ -653,7 +653,7 @@ class Config:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(config=DeviceConfig(steps_per_mm=v[0], max_speed_um_s=v[1], accel_um_s2=v[2], travel_um=v[3], home_speed_um_s=v[4], max_vacuum_pa=v[5], pressure_tolerance_pa=v[6], pressure_timeout_ms=v[7], heartbeat_timeout_ms=v[8], sample_rate_hz=v[9], load_counts_per_n=v[10], load_rated_n=v[11], hx711_rate_hz=v[12]))
+        return cls(DeviceConfig(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11], v[12]))
 
 
 @dataclass(frozen=True, slots=True)
@@ -689,7 +689,7 @@ class Status:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(state=v[0], phase=v[1], fault=v[2], flags=v[3], position_steps=v[4], vacuum_pa=v[5], load_counts=v[6], uptime_ms=v[7], commands_executed=v[8], samples_dropped=v[9], frames_bad=v[10])
+        return cls(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10])
 
 
 @dataclass(frozen=True, slots=True)
@@ -721,7 +721,7 @@ class Samples:
         if rest < 0 or rest % Sample.SIZE or rest // Sample.SIZE > cls.MAX_ITEMS:
             raise LengthError(len(p))
         v = cls._S.unpack_from(p)
-        return cls(first_counter=v[0], dropped_total=v[1], samples=Records(Sample, p[n:]))
+        return cls(v[0], v[1], Records(Sample, p[n:]))
 
 
 @dataclass(frozen=True, slots=True)
@@ -750,7 +750,7 @@ class PhaseEvent:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(cycle_id=v[0], phase=v[1], entered=v[2], t_us=v[3])
+        return cls(v[0], v[1], v[2], v[3])
 
 
 @dataclass(frozen=True, slots=True)
@@ -781,7 +781,7 @@ class CycleResult:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(cycle_id=v[0], status=v[1], fault=v[2], peak_counts=v[3], peak_position_steps=v[4], t_us=v[5])
+        return cls(v[0], v[1], v[2], v[3], v[4], v[5])
 
 
 @dataclass(frozen=True, slots=True)
@@ -811,7 +811,7 @@ class Fault:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(code=v[0], phase=v[1], value_a=v[2], value_b=v[3], t_us=v[4])
+        return cls(v[0], v[1], v[2], v[3], v[4])
 
 
 @dataclass(frozen=True, slots=True)
@@ -842,7 +842,7 @@ class Log:
         if len(p) < n or len(p) - n > cls.MAX_ITEMS:
             raise LengthError(len(p))
         v = cls._S.unpack_from(p)
-        return cls(level=v[0], text=p[n:].decode("latin-1"))
+        return cls(v[0], p[n:].decode("latin-1"))
 
 
 class LengthError(ValueError):
