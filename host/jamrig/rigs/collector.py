@@ -18,6 +18,7 @@ from jamrig.rigs.base import CycleInterrupted, RawCycle
 from jamrig.samples import row_of
 
 TAIL_S = 0.5  # how long the samples still in flight after a CYCLE_RESULT are waited for
+IDLE = int(m.Phase.IDLE)
 
 
 def _after(t_us: int, ref_us: int) -> bool:
@@ -153,30 +154,38 @@ class CycleCollector:
         msg = item.frame.message
         if isinstance(msg, m.Samples):
             rows = []
+            t0_us = raw.t0_us
+            end_us = raw.result.t_us if raw.result is not None else None
+            last_counter = raw.last_counter
             for i, s in enumerate(msg.samples):
-                raw.last_t_us = s.t_us
-                if raw.t0_us is not None and not _after(s.t_us, raw.t0_us - 1):
+                t_us = s.t_us
+                # _after(t_us, ref), written out: this runs for every sample
+                if t0_us is not None and not 0 < ((t_us - t0_us + 1) & 0xFFFFFFFF) < 0x80000000:
                     continue  # taken before this cycle's first PHASE_EVENT: the previous cycle's tail
-                if raw.result is not None and _after(s.t_us, raw.result.t_us):
+                if end_us is not None and 0 < ((t_us - end_us) & 0xFFFFFFFF) < 0x80000000:
                     continue  # after the CYCLE_RESULT: idle
-                if s.phase == m.Phase.IDLE:
+                if s.phase == IDLE:
                     if raw.rows or rows:
                         raw.idle_after += 1
                     continue
-                if raw.t0_us is None:  # PHASE_EVENT(home) lost on the line
-                    raw.t0_us = s.t_us
+                if t0_us is None:  # PHASE_EVENT(home) lost on the line
+                    t0_us = raw.t0_us = t_us
                 if s.phase != raw.last_phase:
                     raw.last_phase = s.phase
                     if self.on_phase is not None:
                         self.on_phase(s.phase)
                 counter = (msg.first_counter + i) & 0xFFFFFFFF
-                if raw.last_counter is not None:
-                    if not _after(counter, raw.last_counter):
+                if last_counter is not None:
+                    gap = (counter - last_counter) & 0xFFFFFFFF
+                    if not 0 < gap < 0x80000000:
                         raw.samples_repeated += 1  # a frame seen twice: its samples are recorded once
                         continue
-                    raw.samples_lost += (counter - raw.last_counter - 1) & 0xFFFFFFFF
-                raw.last_counter = counter
+                    raw.samples_lost += gap - 1
+                last_counter = counter
                 rows.append(row_of(counter, s))
+            if msg.samples:
+                raw.last_t_us = msg.samples[-1].t_us
+            raw.last_counter = last_counter
             raw.rows.extend(rows)
             if rows and self.on_rows is not None:
                 self.on_rows(rows)

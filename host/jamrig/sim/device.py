@@ -3,7 +3,7 @@
 Clocks: the control loop and the plant run on a virtual clock in 1 ms ticks. With realtime=False the
 virtual clock runs as fast as the CPU allows while a cycle, a move or a vacuum target is active
 (capped at max_speed_factor when given) and at idle_speed_factor x real time when the device is idle,
-so that an idle device does not burn a core: a tick costs about 10 us of Python, and the host's own work
+so that an idle device does not burn a core: a tick costs a few us of Python, and the host's own work
 between cycles (writing the recording, starting the next one) shares the interpreter with it.
 With realtime=True it follows the wall clock.
 The heartbeat watchdog always measures the host's silence on the wall clock, because the host lives
@@ -32,8 +32,9 @@ from jamrig.sim.firmware import SimFirmware
 from jamrig.sim.params import RigParams
 from jamrig.sim.plant import PlantFaults
 
-BATCH_TICKS = 5  # ticks between two looks at the bytes received
-RX_POLL_S = 0.05  # the receiving thread's wait for host bytes before it checks for stop
+BATCH_TICKS = 5  # ticks between two looks at the bytes received while the clock is paced ...
+FREE_BATCH_TICKS = 25  # ... and while it runs as fast as it can (80 us of wall time or so)
+RX_POLL_S = 0.05  # the receiving thread's wait for host bytes before it checks for stop (stop also wakes it)
 WIRE_BACKLOG = 16384  # bytes waiting for the host before the virtual clock pauses
 WRITE_CHUNK = 2048  # bytes gathered before a write to the pty ...
 WRITE_LATENCY_S = 0.001  # ... or this long on the wall clock since the last write
@@ -78,6 +79,7 @@ class SimDevice:
         self._rx_event = threading.Event()  # set when the inbox has bytes: wakes an idle device loop
         self._master = -1
         self._slave = -1
+        self._wake_r = self._wake_w = -1  # a pipe that wakes the receiving thread when the device stops
         self.port = ""
         self.error: BaseException | None = None
         self.wall_s = 0.0  # wall time the device thread has run
@@ -91,6 +93,7 @@ class SimDevice:
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)
         os.set_blocking(self._master, False)
+        self._wake_r, self._wake_w = os.pipe()
         self.port = os.ttyname(self._slave)
         self._thread = threading.Thread(target=self._run, name=f"SimDevice {self.port}", daemon=True)
         self._rx_thread = threading.Thread(target=self._receive, name=f"SimDevice rx {self.port}", daemon=True)
@@ -101,15 +104,18 @@ class SimDevice:
     def stop(self) -> None:
         """Stop the thread and close the pty."""
         self._stop.set()
+        if self._wake_w >= 0:
+            with contextlib.suppress(OSError):
+                os.write(self._wake_w, b"x")
         for th in (self._thread, self._rx_thread):
             if th is not None:
                 th.join(timeout=5.0)
         self._thread = self._rx_thread = None
-        for fd in (self._master, self._slave):
+        for fd in (self._master, self._slave, self._wake_r, self._wake_w):
             if fd >= 0:
                 with contextlib.suppress(OSError):
                     os.close(fd)
-        self._master = self._slave = -1
+        self._master = self._slave = self._wake_r = self._wake_w = -1
 
     def __enter__(self) -> SimDevice:
         self.start()
@@ -158,8 +164,8 @@ class SimDevice:
         master = self._master
         while not self._stop.is_set():
             try:
-                ready, _, _ = select.select([master], [], [], RX_POLL_S)
-                data = os.read(master, 4096) if ready else b""
+                ready, _, _ = select.select([master, self._wake_r], [], [], RX_POLL_S)
+                data = os.read(master, 4096) if master in ready else b""
             except (BlockingIOError, InterruptedError):
                 continue
             except (OSError, ValueError):  # the pty closing under us: wait for stop rather than spin
@@ -208,7 +214,8 @@ class SimDevice:
                 if ahead_us >= 1000:
                     self._rx_event.wait(min(ahead_us / speed * 1e-6, 0.002))
                     continue
+            batch = BATCH_TICKS if speed is not None else FREE_BATCH_TICKS
             with self.lock:
-                for _ in range(BATCH_TICKS):
+                for _ in range(batch):
                     fw.tick()
-            self.ticks += BATCH_TICKS
+            self.ticks += batch

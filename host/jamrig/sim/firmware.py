@@ -18,14 +18,18 @@ from jamrig.sim.link import SimLink
 from jamrig.sim.motion import Motion
 from jamrig.sim.params import RigParams
 from jamrig.sim.plant import Plant
-from jamrig.sim.telemetry import SimTelemetry
+from jamrig.sim.telemetry import FLUSH_US, SAMPLES_PER_FRAME, SimTelemetry
 
 TICK_US = 1000
 TICK_S = TICK_US * 1e-6
 TX_ROOM = 64  # a SAMPLES frame is queued only when at most this many bytes wait in the UART buffer
+HEARTBEAT_CHECK_US = 10_000  # the host's silence is read off the wall clock every 10 ms of the control loop
 D = contract.DEVICE  # the limits and timings every device shares (messages.toml [device])
+CONVERSION_TIMEOUT_US = D.conversion_timeout_ms * 1000
 
 F = m.FaultCode
+FAULTED = int(m.State.FAULTED)  # the states and phase the control loop compares with every tick, as plain ints
+LIFT = int(m.Phase.LIFT)
 
 
 class SimFirmware(Commands, CycleTasks):
@@ -105,6 +109,11 @@ class SimFirmware(Commands, CycleTasks):
         self.config = c
         self.plant.set_hx711_rate(c.hx711_rate_hz)
         self.telemetry.configure(c.sample_rate_hz, self.t_us)
+        # what the control loop compares with every tick, worked out once per configuration
+        self._half_band_pa = c.pressure_tolerance_pa // 2
+        self._allowance_steps = D.limit_allowance_um * 1e-3 * c.steps_per_mm
+        self._travel_steps_now = self._travel_steps()
+        self._overload_counts = c.load_rated_n * abs(c.load_counts_per_n)
 
     def _um_to_steps(self, um: int) -> int:
         return round(um * self.config.steps_per_mm / 1000)
@@ -173,25 +182,24 @@ class SimFirmware(Commands, CycleTasks):
 
     def _check_faults(self) -> None:
         cfg = self.config
-        pl = self.plant
-        if pl.faults.estop:
+        faults = self.plant.faults
+        moving = self.motion.active and not self.homing
+        if faults.estop:
             self._fault(F.ESTOP)
         elif self.vacuum_pa > cfg.max_vacuum_pa:
             self._fault(F.OVER_VACUUM, self.vacuum_pa, cfg.max_vacuum_pa)
-        elif (self.limit and self.motion.active and not self.homing
-              and self.position_steps > D.limit_allowance_um * 1e-3 * cfg.steps_per_mm):
+        elif moving and self.limit and self.position_steps > self._allowance_steps:
             self._fault(F.LIMIT_SWITCH, self.position_steps)
-        elif self.motion.active and not self.homing and not (
-                -D.limit_allowance_um * 1e-3 * cfg.steps_per_mm <= self.position_steps <= self._travel_steps()):
+        elif moving and not -self._allowance_steps <= self.position_steps <= self._travel_steps_now:
             # the step counter outside the travel during a move (a bug, a lost count, a shrunk travel)
-            self._fault(F.TRAVEL_LIMIT, self.position_steps, self._travel_steps())
-        elif self._new_conv and abs(self.load_counts) > cfg.load_rated_n * abs(cfg.load_counts_per_n):
+            self._fault(F.TRAVEL_LIMIT, self.position_steps, self._travel_steps_now)
+        elif self._new_conv and abs(self.load_counts) > self._overload_counts:
             self._fault(F.OVERLOAD, self.load_counts)
-        elif self.t_us - self._last_conv_us > D.conversion_timeout_ms * 1000:
+        elif self.t_us - self._last_conv_us > CONVERSION_TIMEOUT_US:
             self._fault(F.LOAD_CELL_TIMEOUT, (self.t_us - self._last_conv_us) // 1000)
         elif self._reach is not None and self.t_us >= self._reach[1]:
             self._fault(F.PRESSURE_TIMEOUT, self.vacuum_pa, self._reach[0])
-        elif self.linked:
+        elif self.linked and self.t_us % HEARTBEAT_CHECK_US == 0:
             silent_ms = (self.wall_clock() - self.last_command_wall) * 1000.0
             if silent_ms > cfg.heartbeat_timeout_ms:
                 self._fault(F.HEARTBEAT_LOST, int(silent_ms))
@@ -200,26 +208,27 @@ class SimFirmware(Commands, CycleTasks):
     # the control loop
     def tick(self) -> None:
         """One virtual millisecond: sensors, regulator, task, motion, plant, faults, telemetry, UART."""
-        self.t_us += TICK_US
+        t_us = self.t_us = self.t_us + TICK_US
         pl = self.plant
         conv = pl.take_conversion()
         if conv is not None:
             self.load_raw = conv
-            self._last_conv_us = self.t_us
+            self._last_conv_us = t_us
             self._new_conv = True
             c = conv - self.tare_offset
             self.load_counts = c if self.config.load_counts_per_n >= 0 else -c
         else:
             self._new_conv = False
-        self.vacuum_pa = round(pl.read_gauge_kpa() * 1000.0)
+        vacuum_pa = self.vacuum_pa = round(pl.read_gauge_kpa() * 1000.0)
         self.limit = pl.limit_closed
-        if self.target_pa is not None:
-            half = self.config.pressure_tolerance_pa // 2
-            if self.vacuum_pa < self.target_pa - half:
+        target = self.target_pa
+        if target is not None:
+            half = self._half_band_pa
+            if vacuum_pa < target - half:
                 self.pump = self.valve = True
-            elif self.vacuum_pa > self.target_pa + half:
+            elif vacuum_pa > target + half:
                 self.pump = self.valve = False
-            if self._reach is not None and abs(self.vacuum_pa - self._reach[0]) <= self.config.pressure_tolerance_pa:
+            if self._reach is not None and abs(vacuum_pa - self._reach[0]) <= self.config.pressure_tolerance_pa:
                 self._reach = None
         if self.task is not None:
             try:
@@ -232,23 +241,30 @@ class SimFirmware(Commands, CycleTasks):
             except Trip as trip:
                 self.task = None
                 self._fault(trip.code, trip.value_a, trip.value_b)
-        steps = self.motion.tick(TICK_S) if self.motion.active else 0
+        motion = self.motion
+        steps = motion.tick(TICK_S) if motion.active else 0
         if steps:
             self.position_steps += steps
         pl.step(steps, self.pump, self.valve, self.vent)
-        if self.state != m.State.FAULTED:
+        if self.state != FAULTED:
             self._check_faults()
-        if self.phase == m.Phase.LIFT and self.cycle is not None:
+        if self.phase == LIFT and self.cycle is not None:
             self._track_peak()
-        if self.telemetry.due(self.t_us):
-            self.telemetry.push(m.Sample(
-                t_us=self.t_us & 0xFFFFFFFF, position_steps=_i32(self.position_steps), vacuum_pa=_i32(self.vacuum_pa),
-                load_counts=_i32(self.load_counts), phase=self.phase, flags=self.flags()))
-        if self.telemetry.ring and len(self.link.tx) <= TX_ROOM:
-            batch = self.telemetry.batch(self.t_us)
+        tel = self.telemetry
+        if t_us >= tel.next_us and tel.due(t_us):
+            tel.push(m.Sample(
+                t_us=t_us & 0xFFFFFFFF, position_steps=_i32(self.position_steps), vacuum_pa=_i32(self.vacuum_pa),
+                load_counts=_i32(self.load_counts), phase=self.phase, flags=self.flags()), t_us)
+        link = self.link
+        ring = tel.ring
+        if ring and (len(ring) >= SAMPLES_PER_FRAME or t_us - ring[0][2] >= FLUSH_US) and len(link.tx) <= TX_ROOM:
+            batch = tel.batch(t_us)  # tel.ready(t_us), asked inline: this runs every tick
             if batch is not None:
-                self.link.stream(batch)
-        self.link.uart_tick()
+                link.stream(batch)
+        if link.tx:
+            link.uart_tick()
+        else:
+            link.credit = 0.0
 
     def _track_peak(self) -> None:
         if self._peak_counts is None or self.load_counts > self._peak_counts:

@@ -7,12 +7,17 @@ import math
 import random
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from jamrig.sim import physics as ph
 from jamrig.sim.effects import Effects
 from jamrig.sim.params import RigParams
 
 FREE, GRIPPED, HARD = 0, 1, 2  # soft bag / jammed bag stuck to the cube / jammed bag not stuck
-HOLD_EVAL_STEPS = 5  # holding force re-evaluated every 5 steps (vacuum moves on >= 0.5 s scales)
+HOLD_EVAL_STEPS = 5  # holding force re-evaluated every 5 steps (vacuum moves on >= 0.5 s scales) ...
+HOLD_FAR_EVAL_STEPS = 50  # ... or every 50 while the force is below HOLD_FAR of it (no release is near)
+HOLD_FAR = 0.7
+GAUGE_NOISE_BLOCK = 4096  # the vacuum sensor's noise is drawn this many readings at a time
 
 
 @dataclass
@@ -62,6 +67,8 @@ class Plant:
         self.dt_s = dt_s
         self.seed = seed
         self.rng = random.Random(seed)
+        self._gauge_error: list[float] = []
+        self._gauge_i = 0
         self.faults = PlantFaults()
         self.t_s = 0.0
         self._t_us = 0  # the plant's clock in whole microseconds: schedules compare integers, never rounding
@@ -90,7 +97,9 @@ class Plant:
         self.grips: list[GripTruth] = []
         self._last_grip_vacuum: float | None = None
         self.hx711_rate_hz = 80.0
-        self._next_conv_us = self._conv_period_us()
+        self._conv_us = self._conv_period_us()
+        self._load_noise_n = rig.load_noise_n(self.hx711_rate_hz)
+        self._next_conv_us = self._conv_us
         self._conversion: int | None = None
         self.conversions = 0
 
@@ -109,7 +118,21 @@ class Plant:
 
     def read_gauge_kpa(self) -> float:
         """One reading of the vacuum sensor (noisy; pressure_offset applies)."""
-        return ph.gauge_kpa(self.vacuum_kpa, self.effects, self.rng.gauss(0.0, self.rig.gauge_noise_kpa))
+        i = self._gauge_i
+        if i >= len(self._gauge_error):
+            self._draw_gauge_errors()
+            i = 0
+        self._gauge_i = i + 1
+        return self.vacuum_kpa + self._gauge_error[i]
+
+    def _draw_gauge_errors(self) -> None:
+        """The errors of the vacuum sensor's next GAUGE_NOISE_BLOCK readings (its offset and noise, as gauge_kpa reads
+        zero vacuum: the error adds to the true vacuum), from a stream seeded off the plant's draws. The control loop
+        reads the gauge every tick, and one numpy draw per block costs less than a draw per reading."""
+        gen = np.random.default_rng(self.rng.getrandbits(64))
+        noise = gen.standard_normal(GAUGE_NOISE_BLOCK) * self.rig.gauge_noise_kpa
+        self._gauge_error = np.asarray(ph.gauge_kpa(0.0, self.effects, noise), dtype=float).tolist()
+        self._gauge_i = 0
 
     def take_conversion(self) -> int | None:
         """The HX711 conversion finished since the last call (raw counts), or None."""
@@ -125,6 +148,7 @@ class Plant:
         what the pause before it settles (venting, a released grip's decay) is settled, so a campaign's cycles do
         not depend on how long the host took between them."""
         self.rng = random.Random(f"{self.seed}:{n}")
+        self._gauge_error, self._gauge_i = [], 0
         if self._pkey is not None and not self._pkey[0] and self._pkey[1]:
             self.vacuum_kpa = self._p_eq  # vented and not pumping: the pause between cycles let the bag vent fully
         self._release_f = 0.0
@@ -132,14 +156,16 @@ class Plant:
 
     def set_hx711_rate(self, rate_hz: float) -> None:
         self.hx711_rate_hz = float(rate_hz)
-        self._next_conv_us = self._t_us + self._conv_period_us()
+        self._conv_us = self._conv_period_us()
+        self._load_noise_n = self.rig.load_noise_n(self.hx711_rate_hz)
+        self._next_conv_us = self._t_us + self._conv_us
 
     # -------------------------------------------------------------------------------------------
     def step(self, steps: int, pump_on: bool, valve_open: bool, vent_open: bool) -> None:
         """Advance one dt_s with `steps` step pulses (positive = down) and the given actuator states."""
         rig = self.rig
-        self._t_us += self._dt_us
-        self.t_s = self._t_us * 1e-6
+        t_us = self._t_us = self._t_us + self._dt_us
+        self.t_s = t_us * 1e-6
         if steps:
             pos = self.position_steps + steps
             if pos < self._hard_stop_steps:
@@ -158,23 +184,24 @@ class Plant:
         x = self.position_steps * self._mm_per_step
 
         # vacuum: exact first-order step, coefficients cached per actuator state
-        pump = (pump_on and valve_open and not self.faults.pump_failure) or self.faults.over_vacuum
-        leak = self._mode == GRIPPED and x < self._x_jam and self.effects.pressure_leak is not None
+        faults = self.faults
+        pump = (pump_on and valve_open and not faults.pump_failure) or faults.over_vacuum
+        mode = self._mode
+        leak = mode == GRIPPED and x < self._x_jam and self.effects.pressure_leak is not None
         key = (pump, vent_open, leak)
         if key != self._pkey:
             drive, rate = ph.pressure_coeffs(rig, self.effects, float(pump), float(vent_open), float(leak))
             self._p_eq = drive / rate
             self._p_decay = math.exp(-rate * self.dt_s)
             self._pkey = key
-        p = self._p_eq + (self.vacuum_kpa - self._p_eq) * self._p_decay
-        self.vacuum_kpa = p
+        p_eq = self._p_eq
+        p = self.vacuum_kpa = p_eq + (self.vacuum_kpa - p_eq) * self._p_decay
 
         # bag and cube
         if self._release_f != 0.0:
             self._release_f *= self._release_decay
             if abs(self._release_f) < 1e-6:
                 self._release_f = 0.0
-        mode = self._mode
         if mode == FREE:
             if p >= rig.jam_onset_kpa:
                 if x > rig.contact_depth_mm:
@@ -182,8 +209,9 @@ class Plant:
                 else:
                     self._mode = HARD
                     self._x_ref = rig.contact_depth_mm
+                mode = self._mode
             force = ph.pressed_force_n(rig, self.effects, x) if x > rig.contact_depth_mm else 0.0
-        if self._mode == GRIPPED:
+        if mode == GRIPPED:
             force = self._preload + self._k_grip * (self._x_jam - x)
             g = self.grips[-1]
             if p > g.max_vacuum_kpa:
@@ -193,25 +221,25 @@ class Plant:
                 g.peak_position_mm = x
             self._hold_countdown -= 1
             if self._hold_countdown <= 0:
-                self._hold_n = self._hold(p).force_n
-                self._hold_countdown = HOLD_EVAL_STEPS
+                hold = self._hold_n = self._hold(p).force_n
+                self._hold_countdown = HOLD_EVAL_STEPS if force >= HOLD_FAR * hold else HOLD_FAR_EVAL_STEPS
             if force >= self._hold_n and force > 0.0:
                 self._release(x, p, force)
                 force = 0.0
             elif p < rig.jam_onset_kpa:
                 self._end_grip(p)
                 force = ph.pressed_force_n(rig, self.effects, x) if x > rig.contact_depth_mm else 0.0
-        elif self._mode == HARD:
+        elif mode == HARD:
             if p < rig.jam_onset_kpa:
                 self._mode = FREE
             force = -self._k_grip * (x - self._x_ref) if x > self._x_ref else 0.0
         self.force_n = force + self._release_f
 
         # HX711
-        if self._t_us >= self._next_conv_us:
-            self._next_conv_us += self._conv_period_us()
-            if not self.faults.load_cell_dead:
-                noise = self.rng.gauss(0.0, rig.load_noise_n(self.hx711_rate_hz))
+        if t_us >= self._next_conv_us:
+            self._next_conv_us += self._conv_us
+            if not faults.load_cell_dead:
+                noise = self.rng.gauss(0.0, self._load_noise_n)
                 self._conversion = ph.hx711_counts(rig, self.force_n, ph.load_offset_n(rig, self.effects, self.t_s),
                                                    noise)
                 self.conversions += 1

@@ -13,51 +13,59 @@ from jamrig.protocol import contract
 from jamrig.protocol import messages as m
 
 D = contract.DEVICE
+SAMPLES_PER_FRAME = D.samples_per_frame
+FLUSH_US = D.sample_flush_ms * 1000
 
 
 class SimTelemetry:
-    """Schedule (`configure`, `due`), ring (`push`) and batching (`batch`)."""
+    """Schedule (`configure`, `due`), ring (`push`) and batching (`ready`, `batch`).
+
+    The control loop asks `due` and `ready` every tick, so both are a comparison or two.
+    """
 
     def __init__(self) -> None:
-        self.ring: deque[tuple[int, m.Sample]] = deque()  # (counter, sample)
+        self.ring: deque[tuple[int, m.Sample, int]] = deque()  # (counter, sample, virtual time in us)
         self.counter = 0
         self.dropped = 0
         self.period_us = 0.0
-        self.next_us = 0.0
+        self.next_us = float("inf")  # the next sample's time (never while sampling is off)
 
     def configure(self, rate_hz: int, now_us: int) -> None:
         """Restart the schedule at rate_hz (0 stops sampling); the counter keeps running."""
         self.period_us = 1e6 / rate_hz if rate_hz > 0 else 0.0
-        self.next_us = float(now_us) + self.period_us
+        self.next_us = float(now_us) + self.period_us if rate_hz > 0 else float("inf")
 
     def due(self, now_us: int) -> bool:
         """True once per sample period (never a backlog of sample times)."""
-        if not self.period_us or now_us < self.next_us:
+        if now_us < self.next_us:
             return False
         self.next_us += self.period_us
         if now_us >= self.next_us:
             self.next_us = now_us + self.period_us
         return True
 
-    def push(self, sample: m.Sample) -> None:
-        """Number the sample; keep it if the ring has room, else count it dropped."""
+    def push(self, sample: m.Sample, now_us: int) -> None:
+        """Number the sample taken at now_us; keep it if the ring has room, else count it dropped."""
         if len(self.ring) < D.sample_ring:
-            self.ring.append((self.counter, sample))
+            self.ring.append((self.counter, sample, now_us))
         else:
             self.dropped += 1
         self.counter = (self.counter + 1) & 0xFFFFFFFF
 
+    def ready(self, now_us: int) -> bool:
+        """A SAMPLES frame can leave: the ring holds a full one, or its oldest sample is old enough."""
+        n = len(self.ring)
+        return n >= SAMPLES_PER_FRAME or (n > 0 and now_us - self.ring[0][2] >= FLUSH_US)
+
     def batch(self, now_us: int) -> m.Samples | None:
         """The next SAMPLES frame when one is ready (full, or its first sample old enough), else None."""
+        if not self.ready(now_us):
+            return None
         ring = self.ring
-        if not ring:
-            return None
-        first, oldest = ring[0]
-        if len(ring) < D.samples_per_frame and (now_us - oldest.t_us) & 0xFFFFFFFF < D.sample_flush_ms * 1000:
-            return None
+        first = ring[0][0]
         batch = [ring.popleft()[1]]
         expect = (first + 1) & 0xFFFFFFFF
-        while ring and len(batch) < D.samples_per_frame and ring[0][0] == expect:  # consecutive counters only
+        while ring and len(batch) < SAMPLES_PER_FRAME and ring[0][0] == expect:  # consecutive counters only
             batch.append(ring.popleft()[1])
             expect = (expect + 1) & 0xFFFFFFFF
         return m.Samples(first_counter=first, dropped_total=self.dropped, samples=tuple(batch))
