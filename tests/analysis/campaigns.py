@@ -96,7 +96,7 @@ def traces(
         p[m3] = 40.0 * np.sin(np.pi * (t_in[m3] % 2.0) / 2.0) ** 2
         m5 = ph == 5
         rise = sp * (1.0 - np.exp(-t_in[m5] / 0.25))
-        bump = over * np.exp(-(((t_in[m5] - 1.2) / 0.25) ** 2))
+        bump = over * np.exp(-(((t_in[m5] - 1.6) / 0.25) ** 2))  # once the rise has settled (6.4 time constants)
         p[m5] = rise + bump if sp > 0.5 else 0.0
         p[ph == 6] = sp
         f = np.zeros(t.size)

@@ -25,7 +25,7 @@ from jamrig_analysis.reconcile.align import align, read_as_recording_samples, tr
 from jamrig_analysis.reconcile.candidates import candidate
 from jamrig_analysis.reconcile.diagnose import diagnose
 from jamrig_analysis.reconcile.fit import fit_model
-from jamrig_analysis.reconcile.locate import LOW_TAIL_Z, Signal, locate, low_tail_z
+from jamrig_analysis.reconcile.locate import LOW_TAIL_Z, Signal, detection_level, locate, low_tail_z
 from jamrig_analysis.reconcile.measure import build_context
 from jamrig_analysis.reconcile.select import (
     _common_effect,
@@ -521,11 +521,13 @@ def test_grip_lost_in_one_band_of_vacuum_is_not_taken_for_a_jamming_threshold():
 
 def test_a_small_overshoot_in_phase_5_is_read_at_the_level_of_a_zero_referenced_feature():
     # a blind case (independent generator): the pump overshoots the hold by 0.4 kPa and the grains jam denser; the
-    # phase-5 overshoot is at 4 sigma, the peak force does not differ
+    # phase-5 overshoot is at 5.8 sigma, the peak force does not differ
     case, sig, dg = _blind(28, 11)
     assert case.truth == ["vacuum_overshoot"]
     over = next(s for s in sig if s.feature == "overshoot_kpa")
-    assert 4.0 <= over.significance < 5.0 and over.detected
-    stiff = Signal("grip_stiffness_n_per_mm", "force_n", over.significance, None, 6, None, "", pd.DataFrame())
-    assert not stiff.detected  # a feature any change of the grip moves keeps the 5 sigma level
+    assert over.detected
+    # between the two levels, the overshoot counts; a feature any change of the grip moves keeps the higher one
+    z = 0.5 * (detection_level("overshoot_kpa") + detection_level("grip_stiffness_n_per_mm"))
+    assert Signal("overshoot_kpa", "pressure_kpa", z, None, 5, None, "", pd.DataFrame()).detected
+    assert not Signal("grip_stiffness_n_per_mm", "force_n", z, None, 6, None, "", pd.DataFrame()).detected
     assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["vacuum_overshoot"]

@@ -1,5 +1,5 @@
-"""Trace-feature signals read against a physical zero: the pooled repeat scatter (campaigns built here from the
-rig's description, not by jamrig.sim)."""
+"""Trace-feature signals read against a physical zero: the pooled repeat scatter and the phase-5 overshoot
+(campaigns built here from the rig's description, not by jamrig.sim)."""
 
 import numpy as np
 from campaigns import SPS, linear_law, peaks, plan, traces
@@ -77,3 +77,44 @@ def test_a_leak_seen_only_in_the_lift_vacuum_is_named():
     assert drop.detected and set(drop.pressure_kpa or []) <= {60.0, 70.0}, drop.description
     dg = diagnose(al, sig)
     assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["pressure_leak"]
+
+
+OVERSHOOT = "overshoot_kpa"
+
+
+def _overshoot_signal(overshoot_kpa: float, seed: int, gauge_noise_kpa: float = 0.08):
+    """The phase-5 overshoot signal of a 9-repeat recording whose hold overshoots by overshoot_kpa at every
+    gripping setpoint, against a 3-seed simulation with no overshoot and a quieter gauge (0.01 kPa)."""
+    rng = np.random.default_rng(seed)
+    sim = peaks(plan(SPS, 3, rng, "as_written"), linear_law, rng, scatter_rel=0.08)
+    real = peaks(plan(SPS, 9, rng), linear_law, rng)
+    over = np.where(real["setpoint_kpa"].to_numpy() > 0.5, overshoot_kpa, 0.0)
+    al = align(from_frames("sim", traces=traces(sim, rng, gauge_noise_kpa=0.01)),
+               from_frames("real", traces=traces(real, rng, overshoot_kpa=over, gauge_noise_kpa=gauge_noise_kpa)))
+    return trace_signal(al, OVERSHOOT)
+
+
+def test_a_small_overshoot_read_over_nine_repeats_is_found():
+    # 0.3 kPa above the hold at every gripping setpoint, read over 9 repeats
+    s = _overshoot_signal(0.3, 4)
+    assert s.detected and s.direction > 0, s.description
+
+
+def test_a_noisier_gauge_alone_is_not_an_overshoot():
+    # a recording's gauge 8 times noisier than the simulation's: the noise raises the peaks of both halves of
+    # phase 5 alike (the first half's a little less: it holds the rise), so 20 campaigns read no overshoot
+    sig = [_overshoot_signal(0.0, seed).significance for seed in range(20)]
+    assert max(sig) < detection_level(OVERSHOOT)
+
+
+def test_an_overshoot_of_a_few_tenths_of_a_kpa_is_named_from_a_blind_case():
+    # a blind case (independent generator): the vacuum overshoots by 0.32 kPa while jamming at every gripping
+    # setpoint; 9 repeats read 0.18 kPa, the simulation's 5 seeds none, and the peak force moves within scatter
+    # (1.3 sigma). Against a floor of 0.2 kPa a cycle the verdict was none
+    case = independent_case(154, 374102)
+    assert case.truth == ["vacuum_overshoot"]
+    al = align(case.sim, case.real)
+    sig = locate(al)
+    over = next(s for s in sig if s.feature == OVERSHOOT)
+    assert over.detected, over.description
+    assert [e.name for e in diagnose(al, sig).effects] == ["vacuum_overshoot"]

@@ -125,15 +125,17 @@ def plateau_fraction(f_lift: np.ndarray, peak_n: float, noise_n: float) -> float
 
 
 def overshoot_kpa(p: np.ndarray, phase: np.ndarray) -> float:
-    """Phase-5 vacuum overshoot: the running-median peak of phase 5 above the 95th percentile of its second half
-    (the regulated hold with its ripple)."""
+    """Phase-5 vacuum overshoot: the running-median peak of its first half (the vacuum reaching the target) above
+    that of its second half (the regulated hold). Both halves hold as many readings, so the gauge's noise and the
+    regulator's ripple raise both peaks alike: a noisier gauge or a faster sample rate alone reads no overshoot."""
     p5 = p[phase == Phase.JAM]
     if p5.size < 4 * OVERSHOOT_MEDIAN:
         return float("nan")
     k = OVERSHOOT_MEDIAN
     win = np.lib.stride_tricks.sliding_window_view(p5, k)
     med = np.median(win, axis=1)
-    return float(med.max() - np.percentile(med[med.size // 2 :], 95))
+    half = med.size // 2
+    return float(med[:half].max() - med[half:].max())
 
 
 def _lift_and_peak(t: np.ndarray, ph: np.ndarray, t_peak: float) -> tuple[np.ndarray, int]:

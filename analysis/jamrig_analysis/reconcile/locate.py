@@ -48,7 +48,7 @@ TRACE_FEATURES: dict[str, tuple[str, int, float | None, float]] = {
     "release_displacement_mm": ("position_mm", 6, None, 0.01),
     "lift_speed_mm_s": ("position_mm", 6, None, 0.005),
     "peak_plateau_fraction": ("force_n", 6, 0.0, 0.03),  # flat-topped lifts (saturation)
-    "overshoot_kpa": ("pressure_kpa", 5, 0.0, 0.2),
+    "overshoot_kpa": ("pressure_kpa", 5, 0.0, 0.1),  # two running-median peaks apart: ~0.05 kPa a cycle at 0.08 kPa
 }
 # stiffnesses scatter in proportion to their size (a bed's contacts): compared as log ratios, resolution 1 %
 LOG_FEATURES = frozenset({"grip_stiffness_n_per_mm", "chord_stiffness_n_per_mm"})
