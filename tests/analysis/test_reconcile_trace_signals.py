@@ -101,8 +101,8 @@ def test_a_small_overshoot_read_over_nine_repeats_is_found():
 
 
 def test_a_noisier_gauge_alone_is_not_an_overshoot():
-    # a recording's gauge 8 times noisier than the simulation's: the noise raises the peaks of both halves of
-    # phase 5 alike (the first half's a little less: it holds the rise), so 20 campaigns read no overshoot
+    # a recording's gauge 8 times noisier than the simulation's: the noise raises the peak of phase 5 and that of
+    # its second half almost alike, so 20 campaigns read no overshoot
     sig = [_overshoot_signal(0.0, seed).significance for seed in range(20)]
     assert max(sig) < detection_level(OVERSHOOT)
 

@@ -125,17 +125,16 @@ def plateau_fraction(f_lift: np.ndarray, peak_n: float, noise_n: float) -> float
 
 
 def overshoot_kpa(p: np.ndarray, phase: np.ndarray) -> float:
-    """Phase-5 vacuum overshoot: the running-median peak of its first half (the vacuum reaching the target) above
-    that of its second half (the regulated hold). Both halves hold as many readings, so the gauge's noise and the
-    regulator's ripple raise both peaks alike: a noisier gauge or a faster sample rate alone reads no overshoot."""
+    """Phase-5 vacuum overshoot: the running-median peak of the whole phase above that of its second half (the
+    regulated hold). The gauge's noise and the regulator's ripple raise both peaks almost alike, so a noisier gauge
+    or a faster sample rate alone reads next to none; a vacuum still rising through the first half reads none."""
     p5 = p[phase == Phase.JAM]
     if p5.size < 4 * OVERSHOOT_MEDIAN:
         return float("nan")
     k = OVERSHOOT_MEDIAN
     win = np.lib.stride_tricks.sliding_window_view(p5, k)
     med = np.median(win, axis=1)
-    half = med.size // 2
-    return float(med[:half].max() - med[half:].max())
+    return float(med.max() - med[med.size // 2 :].max())
 
 
 def _lift_and_peak(t: np.ndarray, ph: np.ndarray, t_peak: float) -> tuple[np.ndarray, int]:
