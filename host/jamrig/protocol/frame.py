@@ -71,7 +71,7 @@ def split_body(encoded: bytes) -> RawFrame:
         raise FrameError("truncated", f"{len(raw)} bytes")
     body, crc_bytes = raw[:-2], raw[-2:]
     crc = int.from_bytes(crc_bytes, "little")
-    if binascii.crc_hqx(body, 0xFFFF) != crc:  # crc16(body), without the call: every received frame comes here
+    if crc16(body) != crc:
         raise FrameError("bad_crc", f"got 0x{crc:04X}, computed 0x{crc16(body):04X}")
     return RawFrame(body[0], body[1], body[2], body[HEADER_BYTES:], crc_bytes)
 

@@ -159,10 +159,9 @@ class CycleCollector:
             last_counter = raw.last_counter
             for i, s in enumerate(msg.samples):
                 t_us = s.t_us
-                # _after(t_us, ref), written out: this runs for every sample
-                if t0_us is not None and not 0 < ((t_us - t0_us + 1) & 0xFFFFFFFF) < 0x80000000:
+                if t0_us is not None and not _after(t_us, t0_us - 1):
                     continue  # taken before this cycle's first PHASE_EVENT: the previous cycle's tail
-                if end_us is not None and 0 < ((t_us - end_us) & 0xFFFFFFFF) < 0x80000000:
+                if end_us is not None and _after(t_us, end_us):
                     continue  # after the CYCLE_RESULT: idle
                 if s.phase == IDLE:
                     if raw.rows or rows:
@@ -176,11 +175,10 @@ class CycleCollector:
                         self.on_phase(s.phase)
                 counter = (msg.first_counter + i) & 0xFFFFFFFF
                 if last_counter is not None:
-                    gap = (counter - last_counter) & 0xFFFFFFFF
-                    if not 0 < gap < 0x80000000:
+                    if not _after(counter, last_counter):
                         raw.samples_repeated += 1  # a frame seen twice: its samples are recorded once
                         continue
-                    raw.samples_lost += gap - 1
+                    raw.samples_lost += (counter - last_counter - 1) & 0xFFFFFFFF
                 last_counter = counter
                 rows.append(row_of(counter, s))
             if msg.samples:

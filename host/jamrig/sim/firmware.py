@@ -18,7 +18,7 @@ from jamrig.sim.link import SimLink
 from jamrig.sim.motion import Motion
 from jamrig.sim.params import RigParams
 from jamrig.sim.plant import Plant
-from jamrig.sim.telemetry import FLUSH_US, SAMPLES_PER_FRAME, SimTelemetry
+from jamrig.sim.telemetry import SimTelemetry
 
 TICK_US = 1000
 TICK_S = TICK_US * 1e-6
@@ -251,20 +251,14 @@ class SimFirmware(Commands, CycleTasks):
         if self.phase == LIFT and self.cycle is not None:
             self._track_peak()
         tel = self.telemetry
-        if t_us >= tel.next_us and tel.due(t_us):
+        if tel.due(t_us):
             tel.push(m.Sample(
                 t_us=t_us & 0xFFFFFFFF, position_steps=_i32(self.position_steps), vacuum_pa=_i32(self.vacuum_pa),
                 load_counts=_i32(self.load_counts), phase=self.phase, flags=self.flags()), t_us)
         link = self.link
-        ring = tel.ring
-        if ring and (len(ring) >= SAMPLES_PER_FRAME or t_us - ring[0][2] >= FLUSH_US) and len(link.tx) <= TX_ROOM:
-            batch = tel.batch(t_us)  # tel.ready(t_us), asked inline: this runs every tick
-            if batch is not None:
-                link.stream(batch)
-        if link.tx:
-            link.uart_tick()
-        else:
-            link.credit = 0.0
+        if len(link.tx) <= TX_ROOM and tel.ready(t_us):
+            link.stream(tel.batch(t_us))
+        link.uart_tick()
 
     def _track_peak(self) -> None:
         if self._peak_counts is None or self.load_counts > self._peak_counts:

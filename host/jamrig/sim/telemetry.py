@@ -20,7 +20,7 @@ FLUSH_US = D.sample_flush_ms * 1000
 class SimTelemetry:
     """Schedule (`configure`, `due`), ring (`push`) and batching (`ready`, `batch`).
 
-    The control loop asks `due` and `ready` every tick, so both are a comparison or two.
+    The control loop asks `due` and `ready` every tick, so each is a comparison or two.
     """
 
     def __init__(self) -> None:
@@ -57,10 +57,8 @@ class SimTelemetry:
         n = len(self.ring)
         return n >= SAMPLES_PER_FRAME or (n > 0 and now_us - self.ring[0][2] >= FLUSH_US)
 
-    def batch(self, now_us: int) -> m.Samples | None:
-        """The next SAMPLES frame when one is ready (full, or its first sample old enough), else None."""
-        if not self.ready(now_us):
-            return None
+    def batch(self, now_us: int) -> m.Samples:
+        """The next SAMPLES frame, once `ready(now_us)`."""
         ring = self.ring
         first = ring[0][0]
         batch = [ring.popleft()[1]]
