@@ -102,3 +102,25 @@ def test_make_bench_draws_a_fresh_blind_seed_unless_one_is_given(monkeypatch: py
     monkeypatch.setenv(BLIND_SEED_ENV, "forty-two")
     with pytest.raises(SystemExit, match="expected an integer seed"):
         blind_seed()
+
+
+def test_bench_workers_run_every_blas_library_on_one_thread():
+    """A worker's BLAS libraries, SciPy's and scikit-learn's included (loaded after the worker starts), each run one
+    thread, whatever the caller's environment: two workers each spinning a thread per core made the bench 3x
+    slower on 2 cores."""
+    import os
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
+                                                            "MKL_NUM_THREADS")}
+    code = ("import json, numpy\n"
+            "from jamrig.bench.reconcile_accuracy import _one_blas_thread\n"
+            "_one_blas_thread()\n"
+            "import scipy.linalg, sklearn.gaussian_process\n"
+            "from threadpoolctl import threadpool_info\n"
+            "print(json.dumps([(i['internal_api'], i['num_threads']) for i in threadpool_info()]))\n")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    libraries = json.loads(out.stdout)
+    assert libraries, "no BLAS library found"
+    assert all(n == 1 for _, n in libraries), libraries

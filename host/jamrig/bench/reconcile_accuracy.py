@@ -345,9 +345,20 @@ def _figure(summary: dict[str, Any], path: Path, title: str) -> Path:
     return path
 
 
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 def _one_blas_thread() -> None:
     """Worker start: one BLAS thread per process (several workers each spinning threads over the same cores slow
-    every one of them)."""
+    every one of them, about 3x on 2 cores). The limit reaches only the BLAS libraries already loaded, and SciPy
+    and scikit-learn load their own when first imported: so the variables are set for any loaded later, and those
+    two are imported before the limit is applied."""
+    import os
+
+    for name in BLAS_THREAD_VARIABLES:
+        os.environ[name] = "1"
+    import scipy.linalg  # noqa: F401
+    import sklearn.gaussian_process  # noqa: F401
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(1)
