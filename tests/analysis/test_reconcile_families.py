@@ -531,3 +531,17 @@ def test_a_small_overshoot_in_phase_5_is_read_at_the_level_of_a_zero_referenced_
     assert Signal("overshoot_kpa", "pressure_kpa", z, None, 5, None, "", pd.DataFrame()).detected
     assert not Signal("grip_stiffness_n_per_mm", "force_n", z, None, 6, None, "", pd.DataFrame()).detected
     assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["vacuum_overshoot"]
+
+
+@pytest.mark.parametrize(("index", "seed"), [(129, 122126), (1, 807389)])
+def test_a_packing_memory_in_random_order_is_named_from_its_tilt_with_a_within_setpoint_signal_below_detection(
+        index, seed):
+    # blind cases (independent generator): a cycle after a higher vacuum holds less (a saturating law, then a
+    # decaying memory), setpoints in random order. Each setpoint's earlier vacuum averages to the campaign's, so
+    # the memory tilts the per-setpoint means like a jamming threshold; the within-setpoint test reads 2.6 and
+    # 3.2 sigma, below its 3.5 detection, and is what tells the memory from the threshold
+    case, sig, dg = _blind(index, seed)
+    assert case.truth == ["packing_history"] and "random" in case.shape
+    (history,) = [s for s in sig if s.feature == "peak_force_history"]
+    assert 2.5 <= history.significance < detection_level("peak_force_history")
+    assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["packing_history"], dg.choice.reasons

@@ -49,6 +49,11 @@ BIC_AMBIGUOUS = 2.0
 # confounded, and a difference short of "strong" evidence (Kass and Raftery's 6) says more about the forms than
 # the physics
 BIC_CONFOUNDED = 6.0
+# a family that needs a cycle-level signature (history, wear) is fitted where it reaches this significance, below
+# detection: with random order a packing memory also tilts the per-setpoint means (each setpoint's earlier vacuum
+# averages to the campaign's), which is most of its signal, and its within-setpoint part is what tells it from a
+# vacuum shape; the fit then has to win on the force like any other
+REQUIRED_SIGNAL_Z = 2.5
 ABSENT_Z = 2.0  # a required trace signature below detection but at least this strong (its way) is not absent
 SIGNATURE_MARGIN = 2.0  # a shaped family must beat the uniform gain by this much
 PAIR_PENALTY = 10.0  # a second effect must gain as much as a first one
@@ -246,7 +251,7 @@ def fit_families(ctx: ModelContext, y: np.ndarray, sigma: np.ndarray, signals: l
         out[fam.name] = ff
         why = fam.unusable_reason(ctx)
         if why is None and fam.requires_signal and not any(
-                s.detected for s in signals if s.feature in fam.requires_signal) and not (
+                s.significance >= REQUIRED_SIGNAL_Z for s in signals if s.feature in fam.requires_signal) and not (
                 "peak_force_run_order" in fam.requires_signal and order_follows_vacuum(ctx)):
             why = f"its cycle-level signature ({' or '.join(fam.requires_signal)}) is not detected"
         if why is None and fam.evidence_required and ctx.has_real_traces and ff.evidence_z == 0.0:
