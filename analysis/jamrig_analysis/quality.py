@@ -25,7 +25,7 @@ GAP_FLAG_PERIODS = 5.0  # a gap inside the lift, in sample periods
 LIFT_GAP_EXCLUDE_S = 0.25  # at the paper's 1 mm/s lift, a quarter of a millimetre without a reading
 AMBIENT_KPA = 101.325  # a vacuum below ambient cannot be larger
 PLAUSIBLE_FORCE_N = 500.0  # a small-bag gripper on a micro load cell (the device's default rating is 50 N)
-NOISE_BELOW_ZERO_KPA = 5.0  # gauge noise and offset allowed below zero vacuum
+NOISE_BELOW_ZERO_KPA = 10.0  # gauge noise and an offset of several kPa (a gauge not zeroed at vent) below zero vacuum
 ALWAYS_SAMPLED = (Phase.APPROACH, Phase.JAM, Phase.LIFT)  # phases that last seconds in every cycle
 
 

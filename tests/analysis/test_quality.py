@@ -184,6 +184,15 @@ def test_values_in_the_wrong_unit_are_refused(tmp_path: Path, column: str, scale
     assert needle in str(info.value)
 
 
+def test_a_gauge_that_reads_several_kpa_below_zero_at_vent_is_read_not_refused(tmp_path: Path) -> None:
+    tr = campaign()
+    tr["pressure_kpa"] = tr["pressure_kpa"] - 7.0  # a gauge offset: it reads -7 kPa with the bag vented
+    p = tmp_path / "offset.csv"
+    tr.to_csv(p, index=False)
+    data = load(p)
+    assert len(data.cycles) == tr.groupby(["setpoint_kpa", "repeat"]).ngroups
+
+
 def test_a_summary_in_mN_is_refused(tmp_path: Path) -> None:
     rng = np.random.default_rng(2)
     s = peaks(plan((0.0, 40.0), 3, rng), linear_law, rng)[["setpoint_kpa", "repeat", "peak_force_n"]]
