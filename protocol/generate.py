@@ -95,9 +95,8 @@ def py_pack_expr(s: sch.Schema, fields: list[sch.Field]) -> str:
     return ", ".join("self." + path for path, _ in flat_fields(s, fields))
 
 
-def py_build_expr(s: sch.Schema, fields: list[sch.Field], values: str, start: int = 0) -> tuple[str, int]:
-    """The constructor arguments from the unpacked tuple, positional in field order (the host decodes every frame
-    through these, and keyword arguments cost a frozen dataclass more to bind)."""
+def py_build_parts(s: sch.Schema, fields: list[sch.Field], values: str, start: int = 0) -> tuple[list[str], int]:
+    """Each field's value from the unpacked tuple, in field order (a nested struct built positionally)."""
     parts = []
     i = start
     for f in fields:
@@ -107,7 +106,20 @@ def py_build_expr(s: sch.Schema, fields: list[sch.Field], values: str, start: in
         elif f.struct:
             inner, i = py_build_expr(s, s.structs[f.struct].fields, values, i)
             parts.append(f"{f.struct}({inner})")
+    return parts, i
+
+
+def py_build_expr(s: sch.Schema, fields: list[sch.Field], values: str, start: int = 0) -> tuple[str, int]:
+    """The constructor arguments from the unpacked tuple, positional in field order."""
+    parts, i = py_build_parts(s, fields, values, start)
     return ", ".join(parts), i
+
+
+def py_assemble(names: list[str], parts: list[str]) -> list[str]:
+    """A decoded message made without its frozen dataclass's __init__: each slot set once, as __init__ would
+    (which costs an object.__setattr__ looked up per field: a third of a SAMPLES frame's decode on the host)."""
+    return ["        o = _new(cls)", *(f'        _set(o, "{n}", {v})' for n, v in zip(names, parts, strict=True)),
+            "        return o"]
 
 
 def py_limits(fields: list[sch.Field]) -> str:
@@ -135,6 +147,7 @@ def gen_python(s: sch.Schema) -> str:
     o += ["from dataclasses import dataclass, field", "from enum import IntEnum, IntFlag"]
     o += ["from typing import ClassVar, Union"]
     o += ["", "from jamrig.protocol.records import Records", ""]
+    o += ["_new = object.__new__", "_set = object.__setattr__  # decoded messages set their frozen slots once", ""]
     o += [
         f"PROTOCOL_VERSION = {s.version}",
         f"SCHEMA_HASH = 0x{s.hash32:08X}",
@@ -216,12 +229,13 @@ def gen_python(s: sch.Schema) -> str:
                 f'            raise ValueError(f"{m.name}: {tail.name} longer than {{self.MAX_ITEMS}} bytes")',
                 f"        return {head} + raw",
             ]
-        build, _ = py_build_expr(s, fixed, "v")
+        parts, _ = py_build_parts(s, fixed, "v")
+        names = [f.name for f in fixed]
         o += ["", "    @classmethod", f"    def unpack_payload(cls, p: bytes) -> {cls}:"]
         if tail is None:
             o += ["        if len(p) != cls._S.size:", "            raise LengthError(len(p))"]
             o += ["        v = cls._S.unpack(p)"] if fixed else []
-            o += [f"        return cls({build})"]
+            o += py_assemble(names, parts)
         elif tail.array:
             item = tail.array
             o += [
@@ -230,16 +244,16 @@ def gen_python(s: sch.Schema) -> str:
                 f"        if rest < 0 or rest % {item}.SIZE or rest // {item}.SIZE > cls.MAX_ITEMS:",
                 "            raise LengthError(len(p))",
                 "        v = cls._S.unpack_from(p)",
-                f"        return cls({build}, Records({item}, p[n:]))",
             ]
+            o += py_assemble([*names, tail.name], [*parts, f"Records({item}, p[n:])"])
         else:
             o += [
                 "        n = cls._S.size",
                 "        if len(p) < n or len(p) - n > cls.MAX_ITEMS:",
                 "            raise LengthError(len(p))",
                 "        v = cls._S.unpack_from(p)",
-                f'        return cls({build}, p[n:].decode("latin-1"))',
             ]
+            o += py_assemble([*names, tail.name], [*parts, 'p[n:].decode("latin-1")'])
         o += [""]
     names = ", ".join(camel(m.name) for m in s.messages)
     o += [

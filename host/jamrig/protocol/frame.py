@@ -11,6 +11,8 @@ from cobs import cobs
 from jamrig.protocol import messages as m
 
 DELIMITER = b"\x00"
+# A named tuple's own __new__ is a Python function; a frame's decode builds its tuples with tuple's (half the cost)
+_tuple_new = tuple.__new__
 MAX_ENCODED = m.MAX_WIRE - 1  # COBS bytes before the delimiter
 HEADER_BYTES = m.HEADER_BYTES
 
@@ -73,7 +75,7 @@ def split_body(encoded: bytes) -> RawFrame:
     crc = int.from_bytes(crc_bytes, "little")
     if crc16(body) != crc:
         raise FrameError("bad_crc", f"got 0x{crc:04X}, computed 0x{crc16(body):04X}")
-    return RawFrame(body[0], body[1], body[2], body[HEADER_BYTES:], crc_bytes)
+    return _tuple_new(RawFrame, (body[0], body[1], body[2], body[HEADER_BYTES:], crc_bytes))
 
 
 def decode_raw(raw: RawFrame) -> Frame:
@@ -87,7 +89,7 @@ def decode_raw(raw: RawFrame) -> Frame:
         message = cls.unpack_payload(raw.payload)
     except m.LengthError:
         raise FrameError("bad_length", f"{cls.NAME} with {len(raw.payload)} payload bytes") from None
-    return Frame(raw.seq, message)
+    return _tuple_new(Frame, (raw.seq, message))
 
 
 def decode_body(encoded: bytes) -> Frame:

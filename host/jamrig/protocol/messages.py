@@ -13,6 +13,9 @@ from typing import ClassVar, Union
 
 from jamrig.protocol.records import Records
 
+_new = object.__new__
+_set = object.__setattr__  # decoded messages set their frozen slots once
+
 PROTOCOL_VERSION = 1
 SCHEMA_HASH = 0x2EE3D124
 HEADER_BYTES = 3
@@ -226,7 +229,9 @@ class Hello:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(v[0])
+        o = _new(cls)
+        _set(o, "schema_hash", v[0])
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -249,7 +254,8 @@ class GetConfig:
     def unpack_payload(cls, p: bytes) -> GetConfig:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
-        return cls()
+        o = _new(cls)
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -275,7 +281,9 @@ class SetConfig:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(DeviceConfig(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11], v[12]))
+        o = _new(cls)
+        _set(o, "config", DeviceConfig(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11], v[12]))
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -298,7 +306,8 @@ class Home:
     def unpack_payload(cls, p: bytes) -> Home:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
-        return cls()
+        o = _new(cls)
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -321,7 +330,8 @@ class Tare:
     def unpack_payload(cls, p: bytes) -> Tare:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
-        return cls()
+        o = _new(cls)
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -348,7 +358,10 @@ class Move:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(v[0], v[1])
+        o = _new(cls)
+        _set(o, "target_um", v[0])
+        _set(o, "speed_um_s", v[1])
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -374,7 +387,9 @@ class SetVacuum:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(v[0])
+        o = _new(cls)
+        _set(o, "target_pa", v[0])
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -397,7 +412,8 @@ class Vent:
     def unpack_payload(cls, p: bytes) -> Vent:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
-        return cls()
+        o = _new(cls)
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -423,7 +439,9 @@ class RunCycle:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(CycleParams(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9]))
+        o = _new(cls)
+        _set(o, "params", CycleParams(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9]))
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -446,7 +464,8 @@ class Abort:
     def unpack_payload(cls, p: bytes) -> Abort:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
-        return cls()
+        o = _new(cls)
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -469,7 +488,8 @@ class Heartbeat:
     def unpack_payload(cls, p: bytes) -> Heartbeat:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
-        return cls()
+        o = _new(cls)
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -492,7 +512,8 @@ class GetStatus:
     def unpack_payload(cls, p: bytes) -> GetStatus:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
-        return cls()
+        o = _new(cls)
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -515,7 +536,8 @@ class ClearFault:
     def unpack_payload(cls, p: bytes) -> ClearFault:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
-        return cls()
+        o = _new(cls)
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -538,7 +560,8 @@ class Bye:
     def unpack_payload(cls, p: bytes) -> Bye:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
-        return cls()
+        o = _new(cls)
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -564,7 +587,9 @@ class Ack:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(v[0])
+        o = _new(cls)
+        _set(o, "command_id", v[0])
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -591,7 +616,10 @@ class Nak:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(v[0], v[1])
+        o = _new(cls)
+        _set(o, "command_id", v[0])
+        _set(o, "error", v[1])
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -627,7 +655,19 @@ class Info:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10])
+        o = _new(cls)
+        _set(o, "protocol_version", v[0])
+        _set(o, "schema_hash", v[1])
+        _set(o, "fw_major", v[2])
+        _set(o, "fw_minor", v[3])
+        _set(o, "fw_patch", v[4])
+        _set(o, "device_kind", v[5])
+        _set(o, "build_flags", v[6])
+        _set(o, "max_vacuum_pa", v[7])
+        _set(o, "travel_um", v[8])
+        _set(o, "max_sample_rate_hz", v[9])
+        _set(o, "samples_per_frame", v[10])
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -653,7 +693,9 @@ class Config:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(DeviceConfig(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11], v[12]))
+        o = _new(cls)
+        _set(o, "config", DeviceConfig(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11], v[12]))
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -689,7 +731,19 @@ class Status:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10])
+        o = _new(cls)
+        _set(o, "state", v[0])
+        _set(o, "phase", v[1])
+        _set(o, "fault", v[2])
+        _set(o, "flags", v[3])
+        _set(o, "position_steps", v[4])
+        _set(o, "vacuum_pa", v[5])
+        _set(o, "load_counts", v[6])
+        _set(o, "uptime_ms", v[7])
+        _set(o, "commands_executed", v[8])
+        _set(o, "samples_dropped", v[9])
+        _set(o, "frames_bad", v[10])
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -721,7 +775,11 @@ class Samples:
         if rest < 0 or rest % Sample.SIZE or rest // Sample.SIZE > cls.MAX_ITEMS:
             raise LengthError(len(p))
         v = cls._S.unpack_from(p)
-        return cls(v[0], v[1], Records(Sample, p[n:]))
+        o = _new(cls)
+        _set(o, "first_counter", v[0])
+        _set(o, "dropped_total", v[1])
+        _set(o, "samples", Records(Sample, p[n:]))
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -750,7 +808,12 @@ class PhaseEvent:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(v[0], v[1], v[2], v[3])
+        o = _new(cls)
+        _set(o, "cycle_id", v[0])
+        _set(o, "phase", v[1])
+        _set(o, "entered", v[2])
+        _set(o, "t_us", v[3])
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -781,7 +844,14 @@ class CycleResult:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(v[0], v[1], v[2], v[3], v[4], v[5])
+        o = _new(cls)
+        _set(o, "cycle_id", v[0])
+        _set(o, "status", v[1])
+        _set(o, "fault", v[2])
+        _set(o, "peak_counts", v[3])
+        _set(o, "peak_position_steps", v[4])
+        _set(o, "t_us", v[5])
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -811,7 +881,13 @@ class Fault:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        return cls(v[0], v[1], v[2], v[3], v[4])
+        o = _new(cls)
+        _set(o, "code", v[0])
+        _set(o, "phase", v[1])
+        _set(o, "value_a", v[2])
+        _set(o, "value_b", v[3])
+        _set(o, "t_us", v[4])
+        return o
 
 
 @dataclass(frozen=True, slots=True)
@@ -842,7 +918,10 @@ class Log:
         if len(p) < n or len(p) - n > cls.MAX_ITEMS:
             raise LengthError(len(p))
         v = cls._S.unpack_from(p)
-        return cls(v[0], p[n:].decode("latin-1"))
+        o = _new(cls)
+        _set(o, "level", v[0])
+        _set(o, "text", p[n:].decode("latin-1"))
+        return o
 
 
 class LengthError(ValueError):
