@@ -394,10 +394,10 @@ def _trace(feature: str, z: float, direction: float) -> Signal:
 
 def test_a_trace_signal_below_detection_still_counts_for_the_family_that_predicts_it():
     leak, compliance = candidate("pressure_leak"), candidate("frame_compliance")
-    drop = [_trace("pressure_drop_kpa", 3.5, 1.0)]
+    drop = [_trace("pressure_drop_kpa", 3.2, 1.0)]
     assert evidence_z(leak, drop) == 0.0  # below the detection level: not evidence that it is there ...
-    assert evidence_z(leak, drop, credit=True) == 3.5  # ... but likelihood for it among models of a mismatch
-    assert evidence_z(leak, [_trace("pressure_drop_kpa", 4.2, 1.0)]) == 4.2  # read against zero: 4 sigma detects
+    assert evidence_z(leak, drop, credit=True) == 3.2  # ... but likelihood for it among models of a mismatch
+    assert evidence_z(leak, [_trace("pressure_drop_kpa", 3.7, 1.0)]) == 3.7  # read against zero: 3.5 sigma detects
     assert evidence_z(leak, [_trace("pressure_drop_kpa", 2.5, 1.0)], credit=True) == 0.0
     # a stiffness moves with any change of the grip: it counts only when detected
     assert evidence_z(compliance, [_trace("chord_stiffness_n_per_mm", 4.0, -1.0)], credit=True) == 0.0
@@ -545,3 +545,14 @@ def test_a_packing_memory_in_random_order_is_named_from_its_tilt_with_a_within_s
     (history,) = [s for s in sig if s.feature == "peak_force_history"]
     assert 2.5 <= history.significance < detection_level("peak_force_history")
     assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["packing_history"], dg.choice.reasons
+
+
+def test_an_overshoot_read_against_zero_at_3_5_sigma_is_detected_and_named():
+    # a blind case (independent generator): the pump overshoots by 0.3 kPa while jamming, the grip hardly changes
+    # (peak force within scatter), and the recording's phase-5 overshoot reads 3.75 sigma against the simulation's
+    case, sig, dg = _blind(122, 807389)
+    assert case.truth == ["vacuum_overshoot"]
+    (over,) = [s for s in sig if s.feature == "overshoot_kpa"]
+    assert 3.5 <= over.significance < 4.0 and over.detected
+    assert not next(s for s in sig if s.feature == "peak_force_n").detected
+    assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["vacuum_overshoot"], dg.choice.reasons

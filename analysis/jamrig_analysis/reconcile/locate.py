@@ -17,8 +17,8 @@ SUMMARY_ALPHA_Z = 3.0
 TRACE_ALPHA_Z = 5.0
 # features read against a physical zero that no grip moves (the vacuum lost in the lift, the vented reading, the
 # load cell before contact and after the release, the phase-5 overshoot): a lower level, the false-alarm budget
-# they need being small
-ZERO_REFERENCED_ALPHA_Z = 4.0
+# they need being small (on 115 blind no-effect cases the largest of the five read 2.3 sigma)
+ZERO_REFERENCED_ALPHA_Z = 3.5
 ZERO_REFERENCED = frozenset({"pressure_drop_kpa", "vented_pressure_kpa", "pre_force_slope_n_per_s",
                              "post_release_force_n", "overshoot_kpa"})
 # ... and of those, the ones read where no grip acts at all: without a mismatch their repeat scatter is the
