@@ -400,7 +400,7 @@ def test_a_trace_signal_below_detection_still_counts_for_the_family_that_predict
     assert evidence_z(leak, [_trace("pressure_drop_kpa", 3.7, 1.0)]) == 3.7  # read against zero: 3.5 sigma detects
     assert evidence_z(leak, [_trace("pressure_drop_kpa", 2.5, 1.0)], credit=True) == 0.0
     # a stiffness moves with any change of the grip: it counts only when detected
-    assert evidence_z(compliance, [_trace("chord_stiffness_n_per_mm", 4.0, -1.0)], credit=True) == 0.0
+    assert evidence_z(compliance, [_trace("chord_stiffness_n_per_mm", 3.8, -1.0)], credit=True) == 0.0
     assert evidence_z(compliance, [_trace("chord_stiffness_n_per_mm", 6.0, -1.0)], credit=True) == 6.0
 
 
@@ -556,3 +556,13 @@ def test_an_overshoot_read_against_zero_at_3_5_sigma_is_detected_and_named():
     assert 3.5 <= over.significance < 4.0 and over.detected
     assert not next(s for s in sig if s.feature == "peak_force_n").detected
     assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["vacuum_overshoot"], dg.choice.reasons
+
+
+def test_a_softer_grip_at_4_sigma_names_frame_compliance():
+    # a blind case (independent generator): a progressive frame compliance, 3 repeats; the grip stiffness and the
+    # chord stiffness read 4.1 and 4.2 sigma below the simulation's, the holding force is unchanged
+    case, sig, dg = _blind(76, 122126)
+    assert case.truth == ["frame_compliance"]
+    stiff = {s.feature: s for s in sig if s.feature in ("grip_stiffness_n_per_mm", "chord_stiffness_n_per_mm")}
+    assert all(4.0 <= s.significance < 5.0 and s.detected for s in stiff.values()), stiff
+    assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["frame_compliance"], dg.choice.reasons

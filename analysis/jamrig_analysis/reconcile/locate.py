@@ -14,7 +14,8 @@ from jamrig_analysis.reconcile.gp import fit_gp, noise_covariance
 Z_CAP = 40.0
 POINT_Z = 3.0
 SUMMARY_ALPHA_Z = 3.0
-TRACE_ALPHA_Z = 5.0
+# trace features compared with the simulation's: on 115 blind no-effect cases the largest read 2.5 sigma
+TRACE_ALPHA_Z = 4.0
 # features read against a physical zero that no grip moves (the vacuum lost in the lift, the vented reading, the
 # load cell before contact and after the release, the phase-5 overshoot): a lower level, the false-alarm budget
 # they need being small (on 115 blind no-effect cases the largest of the five read 2.3 sigma)
