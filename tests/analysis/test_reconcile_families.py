@@ -405,8 +405,8 @@ def test_a_trace_signal_below_detection_still_counts_for_the_family_that_predict
 
 
 def test_a_pull_driven_leak_below_the_trace_detection_level_is_not_taken_for_membrane_stretch():
-    # a blind case (independent generator): the bag leaks in proportion to the pull; its phase-6 vacuum drop is at
-    # 4.7 sigma, under the 5 sigma detection level, and stretch fits the force alone about as well
+    # a blind case (independent generator): the bag leaks in proportion to the pull; its phase-6 vacuum drop is
+    # detected (9.8 sigma over the setpoints, 4.3 at 70 kPa alone), and stretch fits the force alone about as well
     case, _, dg = _blind(115, 11)
     assert case.truth == ["pressure_leak"] and case.forms == ["pressure_leak:tension"]
     assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["pressure_leak"]

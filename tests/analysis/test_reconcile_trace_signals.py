@@ -34,10 +34,10 @@ def _blind_drop(index: int, seed: int, truth: list[str]):
 
 
 def _top_two(real, rng):
-    # a leak while the lift pulls: the vacuum lost grows with the pull (scatter 25 %), only where the grip is high
+    # a leak while the lift pulls: the vacuum lost grows with the pull (scatter 50 %), only where the grip is high
     sp = real["setpoint_kpa"].to_numpy()
     mean = np.select([sp == 70.0, sp == 60.0], [2.0, 0.8], 0.0)
-    return mean * np.exp(rng.normal(0.0, 0.25, sp.size))
+    return mean * np.exp(rng.normal(0.0, 0.5, sp.size))
 
 
 def test_a_drop_at_the_top_setpoints_is_found_on_the_pooled_scatter():
@@ -64,7 +64,7 @@ def test_an_erratic_drop_keeps_its_own_scatter():
 
 def test_no_drop_no_detection_on_the_pooled_scatter():
     # without a drop the gauge's scatter is alike at every setpoint and the pooled test is exact: in 20 campaigns
-    # none reaches the 4-sigma level (a false alarm in 3e-5 of campaigns)
+    # none reaches the 3.5-sigma level (a false alarm in 2e-4 of campaigns)
     sig = [_drop_signal(lambda real, rng: np.zeros(len(real)), seed).significance for seed in range(20)]
     assert max(sig) < detection_level(DROP)
 
