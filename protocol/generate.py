@@ -115,9 +115,12 @@ def py_build_expr(s: sch.Schema, fields: list[sch.Field], values: str, start: in
     return ", ".join(parts), i
 
 
-def py_assemble(names: list[str], parts: list[str]) -> list[str]:
-    """A decoded message made without its frozen dataclass's __init__: each slot set once, as __init__ would
-    (which costs an object.__setattr__ looked up per field: a third of a SAMPLES frame's decode on the host)."""
+def py_assemble(m: sch.Message, names: list[str], parts: list[str]) -> list[str]:
+    """The end of unpack_payload: the decoded message. A stream message (decoded for every frame at the line's
+    rate) is made without its frozen dataclass's __init__, each slot set once as __init__ would: __init__ looks an
+    object.__setattr__ up per field, a third of a SAMPLES frame's decode on the host. The others call cls()."""
+    if m.kind != "stream":
+        return [f"        return cls({', '.join(parts)})"]
     return ["        o = _new(cls)", *(f'        _set(o, "{n}", {v})' for n, v in zip(names, parts, strict=True)),
             "        return o"]
 
@@ -147,7 +150,7 @@ def gen_python(s: sch.Schema) -> str:
     o += ["from dataclasses import dataclass, field", "from enum import IntEnum, IntFlag"]
     o += ["from typing import ClassVar, Union"]
     o += ["", "from jamrig.protocol.records import Records", ""]
-    o += ["_new = object.__new__", "_set = object.__setattr__  # decoded messages set their frozen slots once", ""]
+    o += ["_new = object.__new__", "_set = object.__setattr__  # stream messages set their frozen slots once", ""]
     o += [
         f"PROTOCOL_VERSION = {s.version}",
         f"SCHEMA_HASH = 0x{s.hash32:08X}",
@@ -235,7 +238,7 @@ def gen_python(s: sch.Schema) -> str:
         if tail is None:
             o += ["        if len(p) != cls._S.size:", "            raise LengthError(len(p))"]
             o += ["        v = cls._S.unpack(p)"] if fixed else []
-            o += py_assemble(names, parts)
+            o += py_assemble(m, names, parts)
         elif tail.array:
             item = tail.array
             o += [
@@ -245,7 +248,7 @@ def gen_python(s: sch.Schema) -> str:
                 "            raise LengthError(len(p))",
                 "        v = cls._S.unpack_from(p)",
             ]
-            o += py_assemble([*names, tail.name], [*parts, f"Records({item}, p[n:])"])
+            o += py_assemble(m, [*names, tail.name], [*parts, f"Records({item}, p[n:])"])
         else:
             o += [
                 "        n = cls._S.size",
@@ -253,7 +256,7 @@ def gen_python(s: sch.Schema) -> str:
                 "            raise LengthError(len(p))",
                 "        v = cls._S.unpack_from(p)",
             ]
-            o += py_assemble([*names, tail.name], [*parts, 'p[n:].decode("latin-1")'])
+            o += py_assemble(m, [*names, tail.name], [*parts, 'p[n:].decode("latin-1")'])
         o += [""]
     names = ", ".join(camel(m.name) for m in s.messages)
     o += [

@@ -14,7 +14,7 @@ from typing import ClassVar, Union
 from jamrig.protocol.records import Records
 
 _new = object.__new__
-_set = object.__setattr__  # decoded messages set their frozen slots once
+_set = object.__setattr__  # stream messages set their frozen slots once
 
 PROTOCOL_VERSION = 1
 SCHEMA_HASH = 0x2EE3D124
@@ -229,9 +229,7 @@ class Hello:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        o = _new(cls)
-        _set(o, "schema_hash", v[0])
-        return o
+        return cls(v[0])
 
 
 @dataclass(frozen=True, slots=True)
@@ -254,8 +252,7 @@ class GetConfig:
     def unpack_payload(cls, p: bytes) -> GetConfig:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
-        o = _new(cls)
-        return o
+        return cls()
 
 
 @dataclass(frozen=True, slots=True)
@@ -281,9 +278,7 @@ class SetConfig:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        o = _new(cls)
-        _set(o, "config", DeviceConfig(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11], v[12]))
-        return o
+        return cls(DeviceConfig(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11], v[12]))
 
 
 @dataclass(frozen=True, slots=True)
@@ -306,8 +301,7 @@ class Home:
     def unpack_payload(cls, p: bytes) -> Home:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
-        o = _new(cls)
-        return o
+        return cls()
 
 
 @dataclass(frozen=True, slots=True)
@@ -330,8 +324,7 @@ class Tare:
     def unpack_payload(cls, p: bytes) -> Tare:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
-        o = _new(cls)
-        return o
+        return cls()
 
 
 @dataclass(frozen=True, slots=True)
@@ -358,10 +351,7 @@ class Move:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        o = _new(cls)
-        _set(o, "target_um", v[0])
-        _set(o, "speed_um_s", v[1])
-        return o
+        return cls(v[0], v[1])
 
 
 @dataclass(frozen=True, slots=True)
@@ -387,9 +377,7 @@ class SetVacuum:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        o = _new(cls)
-        _set(o, "target_pa", v[0])
-        return o
+        return cls(v[0])
 
 
 @dataclass(frozen=True, slots=True)
@@ -412,8 +400,7 @@ class Vent:
     def unpack_payload(cls, p: bytes) -> Vent:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
-        o = _new(cls)
-        return o
+        return cls()
 
 
 @dataclass(frozen=True, slots=True)
@@ -439,9 +426,7 @@ class RunCycle:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        o = _new(cls)
-        _set(o, "params", CycleParams(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9]))
-        return o
+        return cls(CycleParams(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9]))
 
 
 @dataclass(frozen=True, slots=True)
@@ -464,8 +449,7 @@ class Abort:
     def unpack_payload(cls, p: bytes) -> Abort:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
-        o = _new(cls)
-        return o
+        return cls()
 
 
 @dataclass(frozen=True, slots=True)
@@ -488,8 +472,7 @@ class Heartbeat:
     def unpack_payload(cls, p: bytes) -> Heartbeat:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
-        o = _new(cls)
-        return o
+        return cls()
 
 
 @dataclass(frozen=True, slots=True)
@@ -512,8 +495,7 @@ class GetStatus:
     def unpack_payload(cls, p: bytes) -> GetStatus:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
-        o = _new(cls)
-        return o
+        return cls()
 
 
 @dataclass(frozen=True, slots=True)
@@ -536,8 +518,7 @@ class ClearFault:
     def unpack_payload(cls, p: bytes) -> ClearFault:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
-        o = _new(cls)
-        return o
+        return cls()
 
 
 @dataclass(frozen=True, slots=True)
@@ -560,8 +541,7 @@ class Bye:
     def unpack_payload(cls, p: bytes) -> Bye:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
-        o = _new(cls)
-        return o
+        return cls()
 
 
 @dataclass(frozen=True, slots=True)
@@ -587,9 +567,7 @@ class Ack:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        o = _new(cls)
-        _set(o, "command_id", v[0])
-        return o
+        return cls(v[0])
 
 
 @dataclass(frozen=True, slots=True)
@@ -616,10 +594,7 @@ class Nak:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        o = _new(cls)
-        _set(o, "command_id", v[0])
-        _set(o, "error", v[1])
-        return o
+        return cls(v[0], v[1])
 
 
 @dataclass(frozen=True, slots=True)
@@ -655,19 +630,7 @@ class Info:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        o = _new(cls)
-        _set(o, "protocol_version", v[0])
-        _set(o, "schema_hash", v[1])
-        _set(o, "fw_major", v[2])
-        _set(o, "fw_minor", v[3])
-        _set(o, "fw_patch", v[4])
-        _set(o, "device_kind", v[5])
-        _set(o, "build_flags", v[6])
-        _set(o, "max_vacuum_pa", v[7])
-        _set(o, "travel_um", v[8])
-        _set(o, "max_sample_rate_hz", v[9])
-        _set(o, "samples_per_frame", v[10])
-        return o
+        return cls(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10])
 
 
 @dataclass(frozen=True, slots=True)
@@ -693,9 +656,7 @@ class Config:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        o = _new(cls)
-        _set(o, "config", DeviceConfig(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11], v[12]))
-        return o
+        return cls(DeviceConfig(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11], v[12]))
 
 
 @dataclass(frozen=True, slots=True)
@@ -731,19 +692,7 @@ class Status:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        o = _new(cls)
-        _set(o, "state", v[0])
-        _set(o, "phase", v[1])
-        _set(o, "fault", v[2])
-        _set(o, "flags", v[3])
-        _set(o, "position_steps", v[4])
-        _set(o, "vacuum_pa", v[5])
-        _set(o, "load_counts", v[6])
-        _set(o, "uptime_ms", v[7])
-        _set(o, "commands_executed", v[8])
-        _set(o, "samples_dropped", v[9])
-        _set(o, "frames_bad", v[10])
-        return o
+        return cls(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10])
 
 
 @dataclass(frozen=True, slots=True)
@@ -808,12 +757,7 @@ class PhaseEvent:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        o = _new(cls)
-        _set(o, "cycle_id", v[0])
-        _set(o, "phase", v[1])
-        _set(o, "entered", v[2])
-        _set(o, "t_us", v[3])
-        return o
+        return cls(v[0], v[1], v[2], v[3])
 
 
 @dataclass(frozen=True, slots=True)
@@ -844,14 +788,7 @@ class CycleResult:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        o = _new(cls)
-        _set(o, "cycle_id", v[0])
-        _set(o, "status", v[1])
-        _set(o, "fault", v[2])
-        _set(o, "peak_counts", v[3])
-        _set(o, "peak_position_steps", v[4])
-        _set(o, "t_us", v[5])
-        return o
+        return cls(v[0], v[1], v[2], v[3], v[4], v[5])
 
 
 @dataclass(frozen=True, slots=True)
@@ -881,13 +818,7 @@ class Fault:
         if len(p) != cls._S.size:
             raise LengthError(len(p))
         v = cls._S.unpack(p)
-        o = _new(cls)
-        _set(o, "code", v[0])
-        _set(o, "phase", v[1])
-        _set(o, "value_a", v[2])
-        _set(o, "value_b", v[3])
-        _set(o, "t_us", v[4])
-        return o
+        return cls(v[0], v[1], v[2], v[3], v[4])
 
 
 @dataclass(frozen=True, slots=True)
@@ -918,10 +849,7 @@ class Log:
         if len(p) < n or len(p) - n > cls.MAX_ITEMS:
             raise LengthError(len(p))
         v = cls._S.unpack_from(p)
-        o = _new(cls)
-        _set(o, "level", v[0])
-        _set(o, "text", p[n:].decode("latin-1"))
-        return o
+        return cls(v[0], p[n:].decode("latin-1"))
 
 
 class LengthError(ValueError):
