@@ -566,3 +566,19 @@ def test_a_softer_grip_at_4_sigma_names_frame_compliance():
     stiff = {s.feature: s for s in sig if s.feature in ("grip_stiffness_n_per_mm", "chord_stiffness_n_per_mm")}
     assert all(4.0 <= s.significance < 5.0 and s.detected for s in stiff.values()), stiff
     assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["frame_compliance"], dg.choice.reasons
+
+
+def test_a_drift_read_in_the_traces_is_named_although_the_vented_peaks_do_not_follow_it():
+    # a blind case (independent generator): the load cell drifts -0.86 mN/s after each tare, 9 repeats; the
+    # pre-contact slope and the force after the release read 13 and 18 sigma, the holding force hardly changes.
+    # The vented peaks sit 3 mN above the simulation's, not 15 mN below it: a vented peak is the load cell's noise
+    # maximum around the residual friction, which differs between the sides whatever the physics, so the vented
+    # cycles always train in the cross-validation instead of deciding it
+    case, sig, dg = _blind(137, 162681)
+    assert case.truth == ["load_cell_drift"]
+    detected = {s.feature for s in sig if s.detected}
+    assert {"pre_force_slope_n_per_s", "post_release_force_n"} <= detected and "peak_force_n" not in detected
+    c = align(case.sim, case.real).cycles
+    vent = c[c["setpoint_kpa"] == 0.0]
+    assert (vent["peak_force_n"] - vent["sim_force_n"]).mean() > 0.0  # the drift does not show there
+    assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["load_cell_drift"], dg.choice.reasons

@@ -546,9 +546,12 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
         choice.caveats.append(f"on these data {best.label} is indistinguishable from a "
                               f"{ref_best.families[0].replace('_', ' ')} (BIC {ref_best.bic:.1f} vs score "
                               f"{best_score:.1f}): the physics named is the list's reading of that shape")
-    # held-out gripping setpoints (the vented no-grip level always trains: it is not on the vacuum curve) and repeats
+    # held-out gripping setpoints and repeats of them; the vented no-grip level always trains: it is not on the
+    # vacuum curve, and its peak is the load cell's noise maximum around the residual friction, which differs
+    # between the sides by a few noise sigmas whatever the physics
     sp = al.cycles["setpoint_kpa"].to_numpy(dtype=np.float64)
-    groups = [np.where(sp > VENTED_KPA, sp, np.nan), al.cycles["repeat"].to_numpy() % 3]
+    gripping = sp > VENTED_KPA
+    groups = [np.where(gripping, sp, np.nan), np.where(gripping, al.cycles["repeat"].to_numpy() % 3, np.nan)]
     cross_validate(none_fit, ctx, y, sigma, groups)
     if any(fams[f].family.observable == "peak_force_n" for f in best.families):
         cross_validate(best, ctx, y, sigma, groups)
