@@ -582,3 +582,15 @@ def test_a_drift_read_in_the_traces_is_named_although_the_vented_peaks_do_not_fo
     vent = c[c["setpoint_kpa"] == 0.0]
     assert (vent["peak_force_n"] - vent["sim_force_n"]).mean() > 0.0  # the drift does not show there
     assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["load_cell_drift"], dg.choice.reasons
+
+
+def test_a_drift_seen_in_two_phases_below_the_level_of_either_is_detected_by_their_combination():
+    # a blind case (independent generator): a warming load cell drifts after each tare, 2 repeats; the slope
+    # before contact and the force after the release read 3.3 and 3.5 sigma, neither detected alone, 4.8 together
+    case, sig, dg = _blind(54, 122126)
+    assert case.truth == ["load_cell_drift"]
+    drift = {s.feature: s for s in sig if s.feature in ("pre_force_slope_n_per_s", "post_release_force_n")}
+    assert len(drift) == 2 and not any(s.detected for s in drift.values())
+    assert not any(s.detected for s in sig)
+    assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["load_cell_drift"], dg.choice.reasons
+    assert any("thin data" in c for c in dg.choice.caveats)  # 2 repeats: named, with what would make it sure

@@ -489,6 +489,9 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
             ff.excluded = direction_contradicted(ff, al) or saturation_contradicted(ff, al, ctx)
         ff.signature_failed = _signature_ok(ff, fams, ctx)
     detected = [s for s in signals if s.detected]
+    # a family seen in several phases (a drift: the slope before contact and the force after the release) is
+    # detected by their combination even where neither feature reaches the level alone
+    combined = [ff for ff in fams.values() if ff.family.vocabulary and ff.evidence_z > 0.0]
     if not any(s.force_level for s in detected):
         # without a peak-force mismatch, only an effect whose own trace signature is detected can be named
         for ff in fams.values():
@@ -504,7 +507,7 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
                    if ff.family.vocabulary and ff.excluded is None and ff.signature_failed and ff.best is not None]
     choice = Choice("none", None, none_fit, fams, [])
     base = none_fit.bic
-    if not detected:
+    if not detected and not combined:
         needs = thin_data(al, ctx) or underpowered(al)
         if needs:
             choice.verdict = "insufficient_data"
