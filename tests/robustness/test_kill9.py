@@ -44,9 +44,10 @@ def h5py_check(path: Path) -> dict[int, int]:
 
 def test_kill_at_random_moments_then_resume(tmp_path: Path) -> None:
     rng = random.Random(7)
-    campaign = tmp_path / "long-smoke.toml"  # 18 cycles: long enough that most kills land inside the run
-    campaign.write_text(SMOKE.read_text().replace("repeats = 2", "repeats = 9"))
-    planned = 18
+    # 40 cycles: at the simulated rig's speed on a fast machine (~0.4 s a cycle) the run outlasts the first kills
+    campaign = tmp_path / "long-smoke.toml"
+    campaign.write_text(SMOKE.read_text().replace("repeats = 2", "repeats = 20"))
+    planned = 40
     out = tmp_path / "k.h5"
     kills = 0
     first = True
