@@ -594,3 +594,13 @@ def test_a_drift_seen_in_two_phases_below_the_level_of_either_is_detected_by_the
     assert not any(s.detected for s in sig)
     assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["load_cell_drift"], dg.choice.reasons
     assert any("thin data" in c for c in dg.choice.caveats)  # 2 repeats: named, with what would make it sure
+
+
+def test_a_low_tail_at_3_sigma_after_the_named_model_leaves_the_slips_unexplained():
+    # a blind case (independent generator): about a third of the cycles slip, 5 repeats in random order, the real
+    # lift faster; rate dependence matches the mean loss and leaves a low tail of 3.1 sigma (no-slip draws stay
+    # below 3, test_cycles_that_slip_make_a_low_tail_that_scatter_alone_does_not)
+    case, _, dg = _blind(31, 916610)
+    assert case.truth == ["oov:intermittent_slip"]
+    assert dg.choice.verdict == "unexplained" and not dg.effects
+    assert any("hold far less than their repeats" in r for r in dg.choice.reasons), dg.choice.reasons

@@ -362,7 +362,7 @@ def alternation_z(cycles: pd.DataFrame, residual: np.ndarray) -> float:
     return within_setpoint_z(cycles, residual, run_parity(cycles["run_index"].to_numpy()))[0]
 
 
-LOW_TAIL_Z = 4.0  # cycles that slip: a low tail this significant after a model is structure it leaves
+LOW_TAIL_Z = 3.0  # cycles that slip: a low tail this significant after a model is structure it leaves
 LOW_TAIL_DRAWS = 4000
 LOW_TAIL_MIN_CYCLES = 4
 
