@@ -604,3 +604,14 @@ def test_a_low_tail_at_3_sigma_after_the_named_model_leaves_the_slips_unexplaine
     assert case.truth == ["oov:intermittent_slip"]
     assert dg.choice.verdict == "unexplained" and not dg.effects
     assert any("hold far less than their repeats" in r for r in dg.choice.reasons), dg.choice.reasons
+
+
+def test_a_form_that_leaves_structure_gives_way_to_one_of_its_family_that_does_not():
+    # a blind case (independent generator): a jamming threshold whose grip ramps in over a band of vacuum, the
+    # setpoints in order, 5 repeats; the logistic law has the lower BIC but misses the ramp by 11.9 sigma in the
+    # lack-of-fit test, the monotone threshold leaves nothing
+    case, _, dg = _blind(101, 845041)
+    assert case.truth == ["jamming_threshold"]
+    assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["jamming_threshold"], dg.choice.reasons
+    assert dg.choice.model.forms == ("monotone",)
+    assert any("leaves structure" in c and "which leaves none" in c for c in dg.choice.caveats)

@@ -587,6 +587,25 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
                               "cycles that slip and let go early, not in the list")
     choice.trend_z = trend_z(al, y - best.prediction, sigma)
     structured = choice.structure_z >= STRUCTURE_Z or choice.trend_z >= TREND_Z
+    if ok and structured and len(best.terms) == 1:
+        # the lack-of-fit test overrules the BIC's preference for the fewer parameters of a law: another form of
+        # the same family that leaves no structure is taken while it still scores ahead of every other family
+        others = [s2 for s2, m2 in ranked if best.families[0] not in m2.families]
+        for alt in sorted(fams[best.families[0]].forms, key=lambda f: f.bic):
+            if alt is best or (others and score(alt, fams, ctx) >= min(others)):
+                continue
+            alt_sz = structure_z(al, alt.prediction, alt.df, sigma_real, keep)
+            alt_tz = trend_z(al, y - alt.prediction, sigma)
+            if alt_sz < STRUCTURE_Z and alt_tz < TREND_Z:
+                cross_validate(alt, ctx, y, sigma, groups)
+                if alt.cv_score < none_fit.cv_score:
+                    choice.caveats.append(f"{best.label} leaves structure ({choice.structure_z:.1f} sigma in the "
+                                          f"peak force): named as {alt.label}, which leaves none")
+                    best, choice.model = alt, alt
+                    best_score = score(alt, fams, ctx)
+                    gain = base - best_score
+                    choice.structure_z, choice.trend_z, structured = alt_sz, alt_tz, False
+                break
     confounded = order_follows_vacuum(ctx)
 
     def by_wear(m2: ModelFit) -> bool:

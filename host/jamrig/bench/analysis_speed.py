@@ -19,7 +19,7 @@ MIRROR_TRIALS = 40  # the simulated rig's generator takes ~3 s a case
 # reconcile was examined on (rules examined on the failures of one fixed seed fit that seed; EXAMINED_SEEDS were).
 # Set it to reproduce a run: the seed is in each figure's note.
 BLIND_SEED_ENV = "JAMRIG_BLIND_SEED"
-EXAMINED_SEEDS = (7, 11, 839011, 904941, 680647, 183560, 56185, 374102, 916610, 807389, 122126, 162681)
+EXAMINED_SEEDS = (7, 11, 839011, 904941, 680647, 183560, 56185, 374102, 916610, 807389, 122126, 162681, 845041)
 
 
 def blind_seed() -> tuple[int, str]:
