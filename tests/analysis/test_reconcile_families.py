@@ -434,10 +434,13 @@ def test_cycles_that_slip_make_a_low_tail_that_scatter_alone_does_not():
     assert low_tail_z(c, y, m) == 0.0  # three repeats carry no median split: not tested
 
 
-def test_slipping_cycles_are_not_given_to_the_effect_that_matches_their_mean():
-    # a blind case (independent generator): about a quarter of the cycles slip and keep 10-40 % of their grip, at
-    # every vacuum; the real lift is slower than the simulation's, so rate dependence alone matches the mean loss
-    case, _, dg = _blind(112, 839011)
+@pytest.mark.parametrize(("index", "seed"), [(112, 839011), (31, 916610)])
+def test_slipping_cycles_are_not_given_to_the_effect_that_matches_their_mean(index, seed):
+    # blind cases (independent generator): a quarter to a third of the cycles slip, at every vacuum, and the lift
+    # speeds differ, so rate dependence alone matches the mean loss. In 112/839011 the slips keep 10-40 % of their
+    # grip; in 31/916610 (5 repeats, random order) the low tail it leaves reads 3.1 sigma, where no-slip draws
+    # stay below 3 (test_cycles_that_slip_make_a_low_tail_that_scatter_alone_does_not)
+    case, _, dg = _blind(index, seed)
     assert case.truth == ["oov:intermittent_slip"]
     assert dg.choice.verdict == "unexplained" and not dg.effects
     assert any("hold far less than their repeats" in r for r in dg.choice.reasons), dg.choice.reasons
@@ -595,15 +598,6 @@ def test_a_drift_seen_in_two_phases_below_the_level_of_either_is_detected_by_the
     assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["load_cell_drift"], dg.choice.reasons
     assert any("thin data" in c for c in dg.choice.caveats)  # 2 repeats: named, with what would make it sure
 
-
-def test_a_low_tail_at_3_sigma_after_the_named_model_leaves_the_slips_unexplained():
-    # a blind case (independent generator): about a third of the cycles slip, 5 repeats in random order, the real
-    # lift faster; rate dependence matches the mean loss and leaves a low tail of 3.1 sigma (no-slip draws stay
-    # below 3, test_cycles_that_slip_make_a_low_tail_that_scatter_alone_does_not)
-    case, _, dg = _blind(31, 916610)
-    assert case.truth == ["oov:intermittent_slip"]
-    assert dg.choice.verdict == "unexplained" and not dg.effects
-    assert any("hold far less than their repeats" in r for r in dg.choice.reasons), dg.choice.reasons
 
 
 def test_a_form_that_leaves_structure_gives_way_to_one_of_its_family_that_does_not():

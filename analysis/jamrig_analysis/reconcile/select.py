@@ -592,7 +592,8 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
         # the same family that leaves no structure is taken while it still scores ahead of every other family
         others = [s2 for s2, m2 in ranked if best.families[0] not in m2.families]
         for alt in sorted(fams[best.families[0]].forms, key=lambda f: f.bic):
-            if alt is best or (others and score(alt, fams, ctx) >= min(others)):
+            alt_score = score(alt, fams, ctx)
+            if alt is best or (others and alt_score >= min(others)):
                 continue
             alt_sz = structure_z(al, alt.prediction, alt.df, sigma_real, keep)
             alt_tz = trend_z(al, y - alt.prediction, sigma)
@@ -601,8 +602,7 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
                 if alt.cv_score < none_fit.cv_score:
                     choice.caveats.append(f"{best.label} leaves structure ({choice.structure_z:.1f} sigma in the "
                                           f"peak force): named as {alt.label}, which leaves none")
-                    best, choice.model = alt, alt
-                    best_score = score(alt, fams, ctx)
+                    best, choice.model, best_score = alt, alt, alt_score
                     gain = base - best_score
                     choice.structure_z, choice.trend_z, structured = alt_sz, alt_tz, False
                 break
