@@ -257,7 +257,9 @@ def _cmd_reconcile_bench(a: argparse.Namespace) -> int:
 
     print(f"reconcile-bench ({a.generator}): {s['trials']} blind trials in {s['wall_s']:.0f} s: "
           f"accuracy {pct(s['accuracy'])}, single effects at delta chi2 >= 100 {pct(s['single_clear_accuracy'])}, "
-          f"both of two named {pct(s['pair_both_named_rate'])}, false positives {pct(s['false_positive_rate'])}, "
+          f"both of two named {pct(s['pair_both_named_rate'])} ({pct(s['pair_distinct_both_named_rate'])} of the "
+          f"{s['pair_distinct_trials']} where each adds delta chi2 >= 100 beside the other), "
+          f"false positives {pct(s['false_positive_rate'])}, "
           f"wrong names on out-of-vocabulary {pct(s['oov_wrong_name_rate'])}")
     for key, label in (("loso_vs_gp", "leave-one-setpoint-out"), ("extrapolation_vs_gp", "extrapolation > 50 kPa")):
         g = s[key]

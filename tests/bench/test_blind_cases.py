@@ -253,6 +253,21 @@ def test_delta_chi2_matches_truth_and_target() -> None:
     assert near >= 10 and clipped < 0.7 * total
 
 
+def test_a_pair_measures_what_each_effect_adds_beside_the_other() -> None:
+    # a leak (the vacuum in the lift) and a drifting load cell (its baseline) hardly touch each other's signal
+    apart = draw_case(10, 122126)
+    assert [e.name for e in apart.effects] == ["pressure_leak", "load_cell_drift"]
+    for e in apart.effects:
+        assert e.added_delta_chi2 == pytest.approx(e.delta_chi2_force + e.delta_chi2_trace, rel=0.1)
+    # a wear that takes 80 % of the grip away leaves the saturating load cell nothing to clip, and the clipped
+    # readings hide most of the wear: each is clear alone and next to invisible beside the other
+    masked = draw_case(106, 122126)
+    assert [e.name for e in masked.effects] == ["wear", "load_cell_saturation"]
+    for e in masked.effects:
+        assert e.delta_chi2_force + e.delta_chi2_trace >= 100.0 and e.added_delta_chi2 < 10.0
+    assert np.isnan(draw_case(3, 11, kind="single").effects[0].added_delta_chi2)
+
+
 def test_none_cases_agree_with_the_simulation_within_scatter() -> None:
     pvals = []
     for i in range(25):

@@ -19,7 +19,8 @@ from jamrig_analysis.io import from_frames
 
 
 def _trial(kind: str, truth: list[str], named: list[str], verdict: str, strength: float = 500.0,
-           strengths: list[float] | None = None, loso: tuple[float, float] = (1.0, 1.0)) -> TrialResult:
+           strengths: list[float] | None = None, loso: tuple[float, float] = (1.0, 1.0),
+           added: list[float] | None = None) -> TrialResult:
     nan = float("nan")
     vocab = [t for t in truth if not t.startswith("oov:")]
     primary = (verdict in ("none", "insufficient_data")) if kind == "none" else (
@@ -30,6 +31,7 @@ def _trial(kind: str, truth: list[str], named: list[str], verdict: str, strength
         wrong_names=[n for n in named if n not in vocab], rmse_before_n=2.0, rmse_after_n=1.0, chi2_before=100.0,
         chi2_after=50.0, loso_rmse_n=loso[0], loso_gp_rmse_n=loso[1], extrap_rmse_n=nan, extrap_gp_rmse_n=nan,
         reconcile_s=0.1, seconds=0.2, strengths=strengths if strengths is not None else [strength] * len(truth),
+        added_strengths=added if added is not None else [nan] * len(truth),
     )
 
 
@@ -41,20 +43,26 @@ def test_summary_rates_follow_their_definitions():
         _trial("single", ["wear"], ["membrane_stretch"], "membrane_stretch", loso=(1.2, 1.0)),  # a wrong name
         _trial("single", ["wear"], [], "none", strength=20.0),
         _trial("pair", ["pressure_leak", "frame_compliance"], ["pressure_leak", "frame_compliance"], "pressure_leak",
-               strengths=[300.0, 200.0]),
-        _trial("pair", ["pressure_leak", "wear"], ["pressure_leak"], "pressure_leak", strengths=[300.0, 20.0]),
+               strengths=[300.0, 200.0], added=[280.0, 190.0]),
+        _trial("pair", ["pressure_leak", "wear"], ["pressure_leak"], "pressure_leak", strengths=[300.0, 20.0],
+               added=[300.0, 20.0]),
+        # both clear alone, but the saturation adds next to nothing beside the wear: not a distinct pair
+        _trial("pair", ["wear", "load_cell_saturation"], ["wear"], "wear", strengths=[200.0, 200.0],
+               added=[150.0, 2.0]),
         _trial("oov", ["oov:two_bags"], [], "unexplained"),
         _trial("oov", ["oov:mid_band"], ["seal_suction"], "seal_suction"),
     ]
     s = summarize(trials)
     assert s["false_positive_rate"] == 0.5
     assert s["single_clear_accuracy"] == 0.5 and s["single_clear_trials"] == 2
-    assert s["pair_both_named_rate"] == 0.5 and s["pair_clear_both_named_rate"] == 1.0 and s["pair_clear_trials"] == 1
+    assert s["pair_both_named_rate"] == pytest.approx(1 / 3)
+    assert s["pair_clear_both_named_rate"] == 0.5 and s["pair_clear_trials"] == 2
+    assert s["pair_distinct_both_named_rate"] == 1.0 and s["pair_distinct_trials"] == 1
     assert s["oov_wrong_name_rate"] == 0.5 and s["oov_unexplained_rate"] == 0.5
-    assert s["false_attribution_rate"] == pytest.approx(1 / 5)
+    assert s["false_attribution_rate"] == pytest.approx(1 / 6)
     g = s["loso_vs_gp"]
-    assert g["trials"] == 9 - 2 and g["max_ratio"] == pytest.approx(1.2)
-    assert g["share_above_1p1"] == pytest.approx(1 / 7)
+    assert g["trials"] == 10 - 2 and g["max_ratio"] == pytest.approx(1.2)
+    assert g["share_above_1p1"] == pytest.approx(1 / 8)
     assert s["confusion"]["wear"] == {"membrane_stretch": 1, "none": 1}
     assert s["per_effect"]["none"] == {"trials": 2, "correct": 1}
 

@@ -84,7 +84,7 @@ def bench_figures(trials: int = 200) -> list[Figure]:
         return float("nan") if v is None else float(v)
 
     clear, both = val(s["single_clear_accuracy"]), val(s["pair_both_named_rate"])
-    both_clear = val(s["pair_clear_both_named_rate"])
+    both_clear, both_distinct = val(s["pair_clear_both_named_rate"]), val(s["pair_distinct_both_named_rate"])
     fp, oov, never = val(s["false_positive_rate"]), val(s["oov_wrong_name_rate"]), val(s["after_never_worse_rate"])
     out += [
         Figure(f"reconcile-bench wall time, {trials} independent trials", wall, "s", "target 300 s", 300.0,
@@ -95,6 +95,10 @@ def bench_figures(trials: int = 200) -> list[Figure]:
                met=at_least(both, 0.60), note="every two-effect trial, weak ones included; " + note),
         Figure("reconcile-bench both effects named, both at delta chi2 >= 100", both_clear, "1", "target 0.60",
                0.60, ">= 0.60", met=at_least(both_clear, 0.60), note=f"{s['pair_clear_trials']} trials; {note}"),
+        Figure("reconcile-bench both effects named, each adding delta chi2 >= 100 beside the other", both_distinct,
+               "1", "target 0.60", 0.60, ">= 0.60", met=at_least(both_distinct, 0.60),
+               note=f"{s['pair_distinct_trials']} of {s['kinds'].get('pair', 0)} two-effect trials (an effect the "
+                    f"other already accounts for adds little: the data cannot show it); {note}"),
         Figure("reconcile-bench false-positive rate", fp, "1", "target 0.02", 0.02, "<= 0.02", met=at_most(fp, 0.02),
                note="no-effect trials that named an effect; " + note),
         Figure("reconcile-bench wrong names on out-of-vocabulary physics", oov, "1", "target 0.05", 0.05, "<= 0.05",

@@ -59,6 +59,7 @@ class TrialResult:
     seconds: float
     params: dict[str, float] = field(default_factory=dict)
     strengths: list[float] = field(default_factory=list)
+    added_strengths: list[float] = field(default_factory=list)
     caveats: list[str] = field(default_factory=list)
     error: str = ""
 
@@ -96,6 +97,7 @@ def independent_case(index: int, seed: int) -> Case:
         real=side("real", b.real_traces, b.real_summary),
         params=params,
         strengths=[float(e.delta_chi2_force + e.delta_chi2_trace) for e in b.effects],
+        added_strengths=[float(e.added_delta_chi2) for e in b.effects],
     )
 
 
@@ -191,7 +193,7 @@ def evaluate(case: Case, with_gp: bool = True) -> TrialResult:
         chi2_before=float(doc["fit"]["before"]["chi2"]), chi2_after=float(doc["fit"]["after"]["chi2"]),
         loso_rmse_n=loso, loso_gp_rmse_n=loso_gp, extrap_rmse_n=ext, extrap_gp_rmse_n=ext_gp,
         reconcile_s=t1 - t0, seconds=time.perf_counter() - t0, params=case.params, strengths=case.strengths,
-        caveats=list(dg.choice.caveats),
+        added_strengths=case.added_strengths, caveats=list(dg.choice.caveats),
     )
 
 
@@ -207,7 +209,7 @@ def run_trial(generator: str, index: int, seed: int) -> TrialResult:
     except Exception as exc:  # a reconcile failure is a finding: it is counted, and the others still run
         r = _failed(index, case.kind, exc, t0)
         r.truth, r.forms, r.strength, r.shape, r.detail = case.truth, case.forms, case.strength, case.shape, case.detail
-        r.strengths = case.strengths
+        r.strengths, r.added_strengths = case.strengths, case.added_strengths
         return r
 
 
@@ -220,6 +222,12 @@ def _failed(index: int, kind: str, exc: Exception, t0: float) -> TrialResult:
 def _clear_pair(t: TrialResult) -> bool:
     """Both effects of a pair at delta chi-square >= CLEAR_STRENGTH each."""
     return len(t.strengths) == 2 and min(t.strengths) >= CLEAR_STRENGTH
+
+
+def _distinct_pair(t: TrialResult) -> bool:
+    """Both effects of a pair each adding delta chi-square >= CLEAR_STRENGTH beside the other: an effect that
+    the other already accounts for (a wear that brings every force below a saturation's limit) is not counted."""
+    return len(t.added_strengths) == 2 and bool(np.all(np.asarray(t.added_strengths) >= CLEAR_STRENGTH))
 
 
 def _rate(hits: list[bool]) -> float | None:
@@ -296,6 +304,8 @@ def summarize(trials: list[TrialResult]) -> dict[str, Any]:
         "pair_both_named_rate": _rate([t.all_named for t in pair]),
         "pair_clear_both_named_rate": _rate([t.all_named for t in pair if _clear_pair(t)]),
         "pair_clear_trials": sum(_clear_pair(t) for t in pair),
+        "pair_distinct_both_named_rate": _rate([t.all_named for t in pair if _distinct_pair(t)]),
+        "pair_distinct_trials": sum(_distinct_pair(t) for t in pair),
         "pair_one_named_rate": _rate([bool(set(t.named) & set(t.truth)) for t in pair]),
         "false_positive_rate": _rate([bool(t.named) for t in by_kind["none"]]),
         "false_attribution_rate": _rate([bool(t.wrong_names) for t in with_effect]),

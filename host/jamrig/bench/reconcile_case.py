@@ -27,3 +27,5 @@ class Case:
     real: CampaignData
     params: dict[str, float] = field(default_factory=dict)
     strengths: list[float] = field(default_factory=list)  # each effect's own delta chi-square
+    # with two effects: the delta chi-square each adds beside the other (nan otherwise or where unknown)
+    added_strengths: list[float] = field(default_factory=list)

@@ -126,12 +126,17 @@ def build_case(
         ref = Reference.of(real, compare_stiffness=shape.sim_has_traces)
         real_sol = solve(real, mods, actual=True)
     effects: list[TrueEffect] = []
-    for m, t, st in zip(models, targets, status, strict=True):
+    for i, (m, t, st) in enumerate(zip(models, targets, status, strict=True)):
         single = Modifiers()
         m.apply(single)
         d_force, d_trace, _ = ref.chi2(single)
         seen = shape.real_has_traces and m.trace_observable
-        effects.append(TrueEffect(m.name, m.form, m.params(), d_force, d_trace if seen else 0.0, t, st != "ok"))
+        added = float("nan")
+        if len(models) > 1:
+            a_force, a_trace, _ = ref.chi2(mods, base=combined_mods(models[:i] + models[i + 1 :]))
+            added = a_force + (a_trace if seen else 0.0)
+        effects.append(TrueEffect(m.name, m.form, m.params(), d_force, d_trace if seen else 0.0, t, st != "ok",
+                                  added))
     truth = _truth(real, ref, solve(real, mods))
 
     real_noise = _rng(seed, index, STREAM_REAL_NOISE)

@@ -53,6 +53,9 @@ class TrueEffect:
     delta_chi2_trace: float
     target_delta_chi2: float = float("nan")  # the strength it was scaled to
     clipped: bool = False  # target not reached: plausible range exhausted, a step jumped over it, or unseen here
+    # beside the case's other effects: the delta-chi2 (force, plus trace where seen) that this effect adds to the
+    # recording with the others already in (nan alone); what the data hold to tell it is there at all
+    added_delta_chi2: float = float("nan")
 
 
 @dataclass

@@ -121,14 +121,20 @@ class Reference:
         sol = solve(rig, mods)
         return cls(rig, sigma_n(rig), force_without(rig), observables(rig, sol, mods), compare_stiffness)
 
-    def chi2(self, mods: Modifiers) -> tuple[float, float, Solution]:
-        """(force delta-chi2, trace delta-chi2, solution) of the real rig under mods (noise-free)."""
+    def chi2(self, mods: Modifiers, base: Modifiers | None = None) -> tuple[float, float, Solution]:
+        """(force delta-chi2, trace delta-chi2, solution) of the real rig under mods (noise-free), against the
+        effect-free rig or, given base, against the rig under base's effects (what mods adds to them)."""
         sol = solve(self.rig, mods)
-        d_force = float(np.sum(((sol.peak_n - self.force_n) / self.sigma_n) ** 2))
+        if base is None:
+            ref_force, ref_obs = self.force_n, self.obs.values
+        else:
+            base_sol = solve(self.rig, base)
+            ref_force, ref_obs = base_sol.peak_n, observables(self.rig, base_sol, base).values
+        d_force = float(np.sum(((sol.peak_n - ref_force) / self.sigma_n) ** 2))
         obs = observables(self.rig, sol, mods)
         spread = observables(self.rig, solve(self.rig, mods, actual=True), mods)
         d_trace = 0.0
-        for key, ref in self.obs.values.items():
+        for key, ref in ref_obs.items():
             if key == "stiffness" and not self.compare_stiffness:
                 continue
             val = obs.values[key]
