@@ -21,7 +21,7 @@ from jamrig.bench.reconcile_accuracy import independent_case
 from jamrig_analysis.io import from_frames
 from jamrig_analysis.reconcile import Report
 from jamrig_analysis.reconcile import reconcile_data as _reconcile_data
-from jamrig_analysis.reconcile.align import align, read_as_recording_samples, trace_features
+from jamrig_analysis.reconcile.align import align, cycle_sigma, read_as_recording_samples, trace_features
 from jamrig_analysis.reconcile.candidates import candidate
 from jamrig_analysis.reconcile.diagnose import diagnose
 from jamrig_analysis.reconcile.fit import fit_model
@@ -29,6 +29,7 @@ from jamrig_analysis.reconcile.locate import LOW_TAIL_Z, Signal, detection_level
 from jamrig_analysis.reconcile.measure import build_context
 from jamrig_analysis.reconcile.select import (
     _common_effect,
+    censored_cycles,
     clipped_cycles,
     evidence_z,
     monotone_violation_chi2,
@@ -211,10 +212,43 @@ def test_cycles_that_read_the_limit_are_censored_when_a_saturation_is_tested():
     clipped = clipped_cycles(al, sig)
     sp = al.cycles["setpoint_kpa"].to_numpy()
     assert set(np.unique(sp[clipped])) == {40.0, 57.0, 83.0} and clipped[sp == 40.0].all()
-    assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["load_cell_saturation"]
+    # named first; a monotone threshold fitted to the three setpoints below the limit comes second, just past the
+    # per-effect penalty (the clipped setpoints no longer rule its direction out: they do not read the grip)
+    assert dg.choice.verdict == "named" and dg.effects[0].name == "load_cell_saturation"
     best = dg.choice.model
     assert structure_z(al, best.prediction, best.df) > 5.0  # all cycles, the limit's included: "structure"
     assert dg.choice.structure_z < 3.0
+
+
+def test_a_setpoint_whose_repeats_read_the_limit_is_censored_as_a_whole():
+    # a blind case (independent generator): the load cell clips at 2.36 N and the frame is compliant; at 30 kPa
+    # two of three repeats read the limit and the third, the low side of a wide scatter, 1.86 N. Against the
+    # clipped repeats' load-cell noise that one reading looked like 7.5 sigma of structure (unexplained)
+    case, sig, dg = _blind(38, 162681)
+    assert case.truth == ["load_cell_saturation", "frame_compliance"]
+    al = align(case.sim, case.real)
+    sp = al.cycles["setpoint_kpa"].to_numpy()
+    clipped, censored = clipped_cycles(al, sig), censored_cycles(al, sig)
+    assert not clipped[sp == 30.0].all() and censored[sp == 30.0].all() and not censored[sp == 15.0].any()
+    assert dg.choice.verdict == "named"
+    assert sorted(e.name for e in dg.effects) == ["frame_compliance", "load_cell_saturation"]
+    best = dg.choice.model
+    assert structure_z(al, best.prediction, best.df, cycle_sigma(al, with_sim=False), ~clipped) > 5.0
+    assert dg.choice.structure_z < 3.0
+
+
+def test_readings_at_the_load_cells_limit_do_not_turn_the_grip_ratio_against_a_threshold():
+    # a blind case (independent generator): a jamming threshold near 29 kPa and a load cell that clips at 1.0 N
+    # from 33 kPa up. The clipped readings over the simulation's rising grip make a ratio that falls with vacuum,
+    # which ruled the threshold out (chi-square 492 to the nearest rising curve) and the verdict was unexplained
+    case, sig, dg = _blind(179, 162681)
+    assert case.truth == ["jamming_threshold", "load_cell_saturation"]
+    al = align(case.sim, case.real)
+    censored = censored_cycles(al, sig)
+    assert monotone_violation_chi2(al, increasing=True) > 100.0
+    assert monotone_violation_chi2(al, increasing=True, censored=censored) < 25.0
+    assert dg.choice.verdict == "named"
+    assert sorted(e.name for e in dg.effects) == ["jamming_threshold", "load_cell_saturation"]
 
 
 def test_a_flat_top_whose_repeats_read_above_it_is_not_a_saturated_load_cell():

@@ -80,6 +80,7 @@ SATURATION_NEAR = 0.9  # cycles a fitted saturation holds within this share of i
 SATURATION_TOL = 0.02  # ... and readings above the limit by more than this share of it (or 3 noise sigmas) ...
 SATURATION_ABOVE_MIN = 3  # ... at least this many ...
 SATURATION_ABOVE_SHARE = 0.1  # ... and this share of those cycles contradict the saturation
+CENSORED_SHARE = 0.5  # a setpoint with this share of its repeats at the load cell's limit is censored as a whole
 
 
 @dataclass
@@ -215,6 +216,16 @@ def clipped_cycles(al: Aligned, signals: list[Signal]) -> np.ndarray:
     return (al.cycles["setpoint_kpa"].to_numpy() > VENTED_KPA) & (y >= top["level_n"] - top["tol_n"])
 
 
+def censored_cycles(al: Aligned, signals: list[Signal]) -> np.ndarray:
+    """The cycles that read the load cell's limit (clipped_cycles), and every cycle of a setpoint where at least
+    CENSORED_SHARE of them do: such a setpoint is censored as a whole, its few repeats below the limit being the
+    low side of its scatter, not its mean (where most read below the limit, their mean still measures the grip)."""
+    sp = al.cycles["setpoint_kpa"].to_numpy()
+    clipped = clipped_cycles(al, signals)
+    share = pd.Series(clipped).groupby(sp).transform("mean").to_numpy()
+    return clipped | (share >= CENSORED_SHARE)
+
+
 def trend_z(al: Aligned, resid: np.ndarray, sigma: np.ndarray) -> float:
     """Trend of the residuals with run order (wear): rank correlation and the within-setpoint run-order test."""
     run = al.cycles["run_index"].to_numpy()
@@ -272,14 +283,17 @@ def fit_families(ctx: ModelContext, y: np.ndarray, sigma: np.ndarray, signals: l
     return out
 
 
-def monotone_violation_chi2(al: Aligned, increasing: bool) -> float:
+def monotone_violation_chi2(al: Aligned, increasing: bool, censored: np.ndarray | None = None) -> float:
     """How far the recording's grip ratio (peak force over the simulation's, both above the no-grip level, mean
     per gripping setpoint) departs from any curve monotone in vacuum in that direction: the weighted chi-square
     to its isotonic regression (scipy), each setpoint weighted by its standard error (its own repeat scatter,
-    at least half the pooled one). 0 with fewer than three setpoints of two cycles."""
+    at least half the pooled one). Censored cycles (a load cell's limit: a lower bound on the grip, not a
+    reading of it) are left out. 0 with fewer than three setpoints of two cycles."""
     c = al.cycles
     grip = (c["sim_force_n"] - al.curve.no_grip_n).to_numpy(dtype=np.float64)
     ok = (c["setpoint_kpa"].to_numpy() > VENTED_KPA) & (grip > 0)
+    if censored is not None:
+        ok &= ~censored
     d = pd.DataFrame({"sp": c["setpoint_kpa"].to_numpy()[ok],
                       "r": (c["peak_force_n"].to_numpy()[ok] - al.curve.no_grip_n) / grip[ok]})
     g = d.groupby("sp")["r"].agg(["mean", "std", "count"])
@@ -296,14 +310,14 @@ def monotone_violation_chi2(al: Aligned, increasing: bool) -> float:
     return float(np.sum(w * (m - iso) ** 2))
 
 
-def direction_contradicted(ff: FamilyFit, al: Aligned) -> str | None:
-    """Why a shaped family cannot be part of any explanation: the recording's grip ratio rises with vacuum where
-    stretch only lets it fall, or falls where a threshold only lets it rise (a dip in a band of vacuum is neither);
-    None when it does not."""
+def direction_contradicted(ff: FamilyFit, al: Aligned, censored: np.ndarray) -> str | None:
+    """Why a shaped family cannot be part of any explanation: the recording's grip ratio, on the cycles the load
+    cell measured (not censored), rises with vacuum where stretch only lets it fall, or falls where a threshold
+    only lets it rise (a dip in a band of vacuum is neither); None when it does not."""
     if ff.family.name not in SHAPED:
         return None
     rising = ff.family.name == "jamming_threshold"
-    violation = monotone_violation_chi2(al, increasing=rising)
+    violation = monotone_violation_chi2(al, increasing=rising, censored=censored)
     if violation < MONOTONE_VIOLATION_CHI2:
         return None
     return (f"the recording's grip ratio {'falls' if rising else 'rises'} with vacuum where this effect only lets it "
@@ -484,9 +498,10 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
     """The verdict: none, insufficient_data, unexplained or a named model of one or two effects."""
     none_fit = fit_model((), ctx, y, sigma)
     fams = fit_families(ctx, y, sigma, signals)
+    censored = censored_cycles(al, signals)
     for ff in fams.values():
         if ff.excluded is None:
-            ff.excluded = direction_contradicted(ff, al) or saturation_contradicted(ff, al, ctx)
+            ff.excluded = direction_contradicted(ff, al, censored) or saturation_contradicted(ff, al, ctx)
         ff.signature_failed = _signature_ok(ff, fams, ctx)
     detected = [s for s in signals if s.detected]
     # a family seen in several phases (a drift: the slope before contact and the force after the release) is
@@ -565,7 +580,7 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
                                   "simulation")
     # a cycle that reads the load cell's limit is censored (the grip reached the limit, by how much is not read):
     # a saturation model is tested on the cycles the load cell measured
-    keep = ~clipped_cycles(al, signals) if "load_cell_saturation" in best.families else None
+    keep = ~censored if "load_cell_saturation" in best.families else None
     choice.structure_z = structure_z(al, best.prediction, best.df, sigma_real, keep)
     serial = abs(serial_z(al.cycles, y - best.prediction))
     if ok and serial >= SERIAL_Z:
