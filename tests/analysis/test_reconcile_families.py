@@ -621,6 +621,19 @@ def test_a_drift_read_in_the_traces_is_named_although_the_vented_peaks_do_not_fo
     assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["load_cell_drift"], dg.choice.reasons
 
 
+def test_a_flat_topped_lift_reads_no_force_after_the_release():
+    # a blind case (independent generator): a load cell that saturates softly at 8.4 N, traces on both sides, no
+    # drift. The clipped lifts hold their peak level for a while after the peak sample; the median of the lift
+    # from the peak on read that plateau as a load-cell offset after the release (4.5 sigma, named as a drift
+    # beside the saturation). From the first sample below half the peak on, it reads the load cell's zero
+    case, sig, dg = _blind(16, 680647)
+    assert case.truth == ["load_cell_saturation"]
+    post = next(s for s in sig if s.feature == "post_release_force_n")
+    assert not post.detected and post.significance < 3.0
+    assert next(s for s in sig if s.feature == "peak_plateau_fraction").detected
+    assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["load_cell_saturation"]
+
+
 def test_a_drift_seen_in_two_phases_below_the_level_of_either_is_detected_by_their_combination():
     # a blind case (independent generator): a warming load cell drifts after each tare, 2 repeats; the slope
     # before contact and the force after the release read 3.3 and 3.5 sigma, neither detected alone, 4.8 together

@@ -149,6 +149,17 @@ def _lift_start_force_n(f: np.ndarray, lift: np.ndarray) -> float:
     return _median_before(f, int(lift[0]) - 1) if lift[0] > 0 else float(f[lift[0]])
 
 
+def _post_release_force_n(f: np.ndarray, lift: np.ndarray, k: int) -> float:
+    """The load cell's reading in the lift once the grip has let go: the median from EDGE_SAMPLES past the first
+    sample after the peak below half of it (a flat-topped, clipped reading holds its peak level a while after the
+    peak sample, and those samples are the grip's, not the load cell's zero); nan with fewer than 3 samples."""
+    tail = lift[lift > k]
+    below = tail[f[tail] < 0.5 * f[k]] if f[k] > 0 else tail
+    start = int(below[0]) if below.size else k
+    after = lift[lift > start + EDGE_SAMPLES]
+    return float(np.median(f[after])) if after.size >= 3 else float("nan")
+
+
 def trace_features(data: CampaignData) -> pd.DataFrame:
     """Per-cycle trace-level quantities on physical axes (lift displacement, time in phase). The chord stiffness
     needs the other side's rise too: `align` adds it (`chord_stiffnesses`)."""
@@ -178,8 +189,7 @@ def trace_features(data: CampaignData) -> pd.DataFrame:
         t_tare = float(t[vented][-1]) if vented.any() else float(t[0])
         pre = (ph == Phase.TARE) | (ph == Phase.CONDITION)
         slope = float(np.polyfit(t[pre], f[pre], 1)[0]) if pre.sum() >= 4 and np.ptp(t[pre]) > 0 else np.nan
-        after = lift[lift > k + EDGE_SAMPLES]
-        post = float(np.median(f[after])) if after.size >= 3 else np.nan
+        post = _post_release_force_n(f, lift, k)
         rel = float(x[lift[0]] - x[k])
         fpk = float(f[k])
         f_start = _lift_start_force_n(f, lift)
