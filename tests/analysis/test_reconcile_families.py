@@ -237,6 +237,20 @@ def test_a_setpoint_whose_repeats_read_the_limit_is_censored_as_a_whole():
     assert dg.choice.structure_z < 3.0
 
 
+def test_the_structure_left_after_a_model_is_read_on_the_gripping_cycles():
+    # a blind case (independent generator): a load cell clipping at 1.3 N from the second setpoint up, the
+    # simulation as summaries. Left to test after the saturation: four unclipped repeats at 18 kPa and the vented
+    # cycles, whose peaks (noise maxima) sit 10 mN above the simulation's: read with them, 5.5 sigma of structure
+    case, sig, dg = _blind(5, 162681)
+    assert case.truth == ["load_cell_saturation"]
+    al = align(case.sim, case.real)
+    best = dg.choice.model
+    assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["load_cell_saturation"]
+    measured = ~censored_cycles(al, sig)
+    assert structure_z(al, best.prediction, best.df, cycle_sigma(al, with_sim=False), measured) > 5.0
+    assert dg.choice.structure_z < 3.0
+
+
 def test_readings_at_the_load_cells_limit_do_not_turn_the_grip_ratio_against_a_threshold():
     # a blind case (independent generator): a jamming threshold near 29 kPa and a load cell that clips at 1.0 N
     # from 33 kPa up. The clipped readings over the simulation's rising grip make a ratio that falls with vacuum,

@@ -195,6 +195,8 @@ def structure_z(al: Aligned, pred: np.ndarray, df: float = 0.0, sigma_real: np.n
                 keep: np.ndarray | None = None) -> float:
     """Peak-force mismatch left after a correction, in sigma (the located summary and history tests, and the
     pooled lack-of-fit test when the recording's scatter is given), over the cycles in keep (all by default)."""
+    if keep is not None and not keep.any():
+        return 0.0  # nothing measured is left to test
     if keep is not None and not keep.all():
         al = replace(al, cycles=al.cycles[keep].reset_index(drop=True))
         pred = pred[keep]
@@ -578,9 +580,10 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
             ok = False
             choice.reasons.append(f"{best.label} does not predict held-out setpoints/repeats better than the "
                                   "simulation")
-    # a cycle that reads the load cell's limit is censored (the grip reached the limit, by how much is not read):
-    # a saturation model is tested on the cycles the load cell measured
-    keep = ~censored if "load_cell_saturation" in best.families else None
+    # the structure left is the grip's: the vented no-grip level is not on the vacuum curve and its peak is a noise
+    # maximum (as in the cross-validation); and a cycle that reads the load cell's limit is censored (the grip
+    # reached the limit, by how much is not read): a saturation model is tested on the cycles the load cell measured
+    keep = gripping & (~censored if "load_cell_saturation" in best.families else True)
     choice.structure_z = structure_z(al, best.prediction, best.df, sigma_real, keep)
     serial = abs(serial_z(al.cycles, y - best.prediction))
     if ok and serial >= SERIAL_Z:
