@@ -237,6 +237,20 @@ def test_a_setpoint_whose_repeats_read_the_limit_is_censored_as_a_whole():
     assert dg.choice.structure_z < 3.0
 
 
+def test_a_second_effect_backed_only_by_signals_below_detection_is_not_named():
+    # a blind case (independent generator): seal suction (and a rate dependence too weak to see), 3 repeats. The
+    # force after the release reads 3.4 sigma, below its detection level: its credit (3.4 squared) paid the second
+    # effect's penalty for a drift measured on the traces that changes nothing in the force
+    case, sig, dg = _blind(173, 807389)
+    assert case.truth == ["seal_suction", "rate_dependence"]
+    post = next(s for s in sig if s.feature == "post_release_force_n")
+    assert 3.0 <= post.significance < detection_level("post_release_force_n") and not post.detected
+    top = dg.choice.ranked[0][1]
+    assert set(top.families) == {"seal_suction", "load_cell_drift"}  # first by the score with the credit
+    assert dg.choice.verdict == "named" and [e.name for e in dg.effects] == ["seal_suction"]
+    assert any("below their detection level" in c for c in dg.choice.caveats)
+
+
 def test_the_structure_left_after_a_model_is_read_on_the_gripping_cycles():
     # a blind case (independent generator): a load cell clipping at 1.3 N from the second setpoint up, the
     # simulation as summaries. Left to test after the saturation: four unclipped repeats at 18 kPa and the vented

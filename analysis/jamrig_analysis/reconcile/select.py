@@ -175,10 +175,10 @@ def _penalised_bic(fit: ModelFit, fams: dict[str, FamilyFit], credit: bool) -> f
     return s
 
 
-def score(fit: ModelFit, fams: dict[str, FamilyFit], ctx: ModelContext) -> float:
+def score(fit: ModelFit, fams: dict[str, FamilyFit], ctx: ModelContext, credit: bool = True) -> float:
     """BIC minus the explained trace evidence, with the rate prior and the per-effect penalty: the choice among
-    models of a detected mismatch."""
-    s = _penalised_bic(fit, fams, credit=True)
+    models of a detected mismatch (credit=False: with only the detected trace evidence)."""
+    s = _penalised_bic(fit, fams, credit=credit)
     if "rate_dependence" in fit.families and ctx.lift_speed_z >= 5.0:
         s -= RATE_PRIOR  # the lift speeds differ: a force that depends on speed is expected (alone or in a pair)
     return s
@@ -548,6 +548,16 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
         choice.reasons.append("no candidate can be fitted to these data")
         return choice
     best_score, best = ranked[0]
+    if len(best.families) == 2:
+        # the credit of a trace signal below its detection level ranks models, it does not make an effect: a
+        # second effect has to improve the score with the detected evidence only, or the other effect is named alone
+        made = score(best, fams, ctx, credit=False)
+        alone = [(s1, m1) for s1, m1 in ranked if len(m1.families) == 1 and set(m1.families) < set(best.families)
+                 and score(m1, fams, ctx, credit=False) <= made]
+        if alone:
+            best_score, best = min(alone, key=lambda t: t[0])
+            choice.caveats.append(f"a second effect beside {best.label} is backed only by trace signals below "
+                                  "their detection level: not named")
     gain = base - best_score
     choice.model = best
     ok = True
