@@ -552,8 +552,8 @@ def choose(al: Aligned, signals: list[Signal], ctx: ModelContext, y: np.ndarray,
         # the credit of a trace signal below its detection level ranks models, it does not make an effect: a
         # second effect has to improve the score with the detected evidence only, or the other effect is named alone
         made = score(best, fams, ctx, credit=False)
-        alone = [(s1, m1) for s1, m1 in ranked if len(m1.families) == 1 and set(m1.families) < set(best.families)
-                 and score(m1, fams, ctx, credit=False) <= made]
+        alone = [(s1, m1) for s1, m1 in ranked
+                 if set(m1.families) < set(best.families) and score(m1, fams, ctx, credit=False) <= made]
         if alone:
             best_score, best = min(alone, key=lambda t: t[0])
             choice.caveats.append(f"a second effect beside {best.label} is backed only by trace signals below "
